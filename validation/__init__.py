@@ -1,0 +1,1 @@
+"""Validation of hradio against Mitsuba path-traced references (see validation.cases)."""
