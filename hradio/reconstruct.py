@@ -1,0 +1,130 @@
+"""Reconstruction of a continuous radiosity field from per-element values (for display).
+
+``flat``: each element shows its own radiosity B_e (piecewise constant).
+
+``smooth``: each element corner gets a vertex radiosity, the area-weighted mean of the B of all
+elements that meet at that point *on the same surface* (same shape, same side, normals within
+``crease_angle``), and the element interpolates its three corner values linearly (Gouraud).
+Elements of different subdivision levels meet at T-vertices (a corner of a fine element lying
+inside an edge of a coarser one); there the fine side's value is replaced by the coarse edge's
+linear interpolation (the usual "anchoring" of T-vertices, e.g. Cohen & Wallace 1993, ch. 8,
+Baum et al. 1991), so both sides agree along the edge and no crack or seam appears.
+
+Vertices are identified by quantised world positions (1e-7 of the scene diagonal), so corners that
+coincide on neighbouring input triangles of one shape are welded without needing the mesh's
+connectivity.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Elements whose normals differ by more than this meet at a crease and are not averaged.
+DEFAULT_CREASE_ANGLE_DEG = 30.0
+#: Welding tolerance relative to the scene's bounding-box diagonal.
+WELD_TOLERANCE = 1e-7
+#: Deepest level difference searched for T-vertices along one edge (2^depth - 1 points).
+MAX_TVERTEX_DEPTH = 8
+
+
+def _keys(group: np.ndarray, points: np.ndarray, quantum: float) -> np.ndarray:
+    q = np.round(points / quantum).astype(np.int64)
+    return np.concatenate([group.reshape(-1, 2).astype(np.int64), q], axis=1)
+
+
+def vertex_radiosity(
+    corners: np.ndarray,
+    normals: np.ndarray,
+    areas: np.ndarray,
+    group: np.ndarray,
+    level: np.ndarray,
+    values: np.ndarray,
+    *,
+    scale: float,
+    crease_angle_deg: float = DEFAULT_CREASE_ANGLE_DEG,
+) -> np.ndarray:
+    """Per-corner values (n, 3, C) for smooth display.
+
+    Parameters
+    ----------
+    corners : (n, 3, 3) world positions of element corners.
+    normals : (n, 3) unit element normals; areas : (n,) element areas.
+    group : (n, 2) int surface id of each element (shape index, side).
+    level : (n,) subdivision level of each element (T-vertex search depth).
+    values : (n, C) per-element values (e.g. radiosity, C = 3).
+    scale : scene diagonal (welding tolerance).
+    """
+    n = corners.shape[0]
+    C = values.shape[1]
+    cos_crease = np.cos(np.radians(crease_angle_deg))
+    quantum = WELD_TOLERANCE * max(scale, 1e-30)
+    el = np.repeat(np.arange(n), 3)
+    keys = _keys(np.repeat(group, 3, axis=0), corners.reshape(-1, 3), quantum)
+    _, vid = np.unique(keys, axis=0, return_inverse=True)
+    vid = vid.ravel()
+
+    # --- area-weighted mean over the corners that share a vertex and a surface orientation
+    order = np.argsort(vid, kind="stable")
+    sv = vid[order]
+    starts = np.flatnonzero(np.r_[True, sv[1:] != sv[:-1]])
+    sizes = np.diff(np.r_[starts, len(sv)])
+    size_of = np.repeat(sizes, sizes)
+    start_of = np.repeat(starts, sizes)
+    me = np.repeat(np.arange(len(sv)), size_of)  # position in sorted order
+    partner = np.repeat(start_of, size_of) + (np.arange(len(me)) - np.repeat(np.cumsum(size_of) - size_of, size_of))
+    a_el = el[order[me]]
+    b_el = el[order[partner]]
+    agree = np.einsum("ij,ij->i", normals[a_el], normals[b_el]) >= cos_crease
+    w = areas[b_el] * agree
+    num = np.zeros((len(sv), C))
+    den = np.zeros(len(sv))
+    np.add.at(num, me, w[:, None] * values[b_el])
+    np.add.at(den, me, w)
+    corner_val = np.empty((3 * n, C))
+    corner_val[order] = num / np.maximum(den, 1e-300)[:, None]
+
+    # --- T-vertex anchoring, coarse edges first
+    vertex_keys = keys
+    lmax = int(level.max()) if n else 0
+    if lmax > 0:
+        corner_val = _anchor_tvertices(corners, normals, group, level, corner_val, vertex_keys, vid,
+                                       quantum, cos_crease, lmax)
+    return corner_val.reshape(n, 3, C)
+
+
+def _anchor_tvertices(corners, normals, group, level, corner_val, vertex_keys, vid, quantum, cos_crease, lmax):
+    n = corners.shape[0]
+    el_of_corner = np.repeat(np.arange(n), 3)
+    for L in range(lmax):  # coarse levels first: an anchored value may anchor finer ones
+        rows = np.nonzero(level == L)[0]
+        if rows.size == 0:
+            continue
+        depth = min(lmax - L, MAX_TVERTEX_DEPTH)
+        fr = np.arange(1, 1 << depth) / float(1 << depth)  # dyadic fractions along an edge
+        for e in range(3):  # the three edges of each element
+            a, b = e, (e + 1) % 3
+            pa, pb = corners[rows, a], corners[rows, b]
+            pts = pa[:, None, :] + fr[None, :, None] * (pb - pa)[:, None, :]
+            qk = _keys(np.repeat(group[rows], len(fr), axis=0), pts.reshape(-1, 3), quantum)
+            allk = np.concatenate([vertex_keys, qk])
+            _, inv = np.unique(allk, axis=0, return_inverse=True)
+            inv = inv.ravel()
+            v_ids, q_ids = inv[: len(vertex_keys)], inv[len(vertex_keys):]
+            # map unique id -> list of corners having it
+            order = np.argsort(v_ids, kind="stable")
+            sv = v_ids[order]
+            lo = np.searchsorted(sv, q_ids, side="left")
+            hi = np.searchsorted(sv, q_ids, side="right")
+            hit = hi > lo
+            if not hit.any():
+                continue
+            qi = np.nonzero(hit)[0]
+            counts = hi[qi] - lo[qi]
+            q_rep = np.repeat(qi, counts)
+            c_idx = order[np.repeat(lo[qi], counts) + (np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts))]
+            src_el = rows[q_rep // len(fr)]
+            t = fr[q_rep % len(fr)][:, None]
+            same = np.einsum("ij,ij->i", normals[el_of_corner[c_idx]], normals[src_el]) >= cos_crease
+            c_idx, src_el, t = c_idx[same], src_el[same], t[same]
+            corner_val[c_idx] = (1 - t) * corner_val[3 * src_el + a] + t * corner_val[3 * src_el + b]
+    return corner_val

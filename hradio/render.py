@@ -1,0 +1,162 @@
+"""Images of a radiosity solution through a scene's own Mitsuba sensors.
+
+Primary rays come from the sensor (``mi.render`` with the sensor's film, pixel filter and
+sample count), hit the scene's triangles (the same mesh that visibility traces), and are mapped
+to hradio's elements in closed form: the hit triangle and side give the patch, the hit's
+barycentric coordinates descend the element tree one level at a time (:mod:`hradio.hierarchy`).
+The displayed radiance of a Lambertian element of radiosity B is L = B / pi [W/(m^2 sr)]; emitters
+show (E + rho H) / pi, as they do in Mitsuba. A side that carries no radiosity shows black.
+
+The integrator is a ``mi.SamplingIntegrator`` written in Python with drjit arrays, so it runs on
+whatever variant is active (llvm_ad_rgb on a CPU, cuda_ad_rgb on a GPU).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .backend import ensure_variant
+
+RENDER_MODES = ("smooth", "flat")
+
+_registered = False
+
+
+def _register():
+    global _registered
+    import drjit as dr
+    import mitsuba as mi
+
+    if _registered:
+        return
+
+    class RadiosityIntegrator(mi.SamplingIntegrator):
+        """Looks up hradio's per-element radiosity at the first hit of each camera ray."""
+
+        def __init__(self, props):
+            super().__init__(props)
+            self.data = None
+
+        def sample(self, scene, sampler, ray, medium=None, active=True):
+            d = self.data
+            pi = scene.ray_intersect_preliminary(ray, coherent=True, active=active)
+            valid = active & pi.is_valid()
+            tri = dr.select(valid, mi.UInt32(pi.prim_index), 0)
+            n = dr.gather(mi.Vector3f, d["tri_normal"], tri, valid)
+            back = dr.dot(ray.d, n) > 0
+            side_slot = tri * 2 + dr.select(back, mi.UInt32(1), mi.UInt32(0))
+            patch = dr.gather(mi.Int32, d["patch_of_side"], side_slot, valid)
+            valid &= patch >= 0
+            b1 = pi.prim_uv.x
+            b2 = pi.prim_uv.y
+            node = mi.UInt32(dr.select(valid, patch, 0))
+            for level in range(d["max_level"]):  # one step down the tree per level
+                fc = dr.gather(mi.Int32, d["first_child"], node, valid)
+                inner = valid & (fc >= 0)
+                pcell_i = dr.gather(mi.Int32, d["cell_i"], node, inner)
+                pcell_j = dr.gather(mi.Int32, d["cell_j"], node, inner)
+                pdown = dr.gather(mi.Int32, d["cell_down"], node, inner)
+                ci, cj, cd, _ = _cell_of_point_dr(b1, b2, float(1 << (level + 1)))
+                di = dr.clip(ci - 2 * pcell_i, 0, 1)
+                dj = dr.clip(cj - 2 * pcell_j, 0, 1)
+                corner = dr.select(pdown == 0, di + 2 * dj, dj + (1 - di))
+                slot = dr.select(cd != pdown, 3, dr.clip(corner, 0, 2))
+                node = dr.select(inner, mi.UInt32(fc + slot), node)
+            element = dr.gather(mi.Int32, d["element_of_node"], node, valid)
+            valid &= element >= 0
+            el = mi.UInt32(dr.select(valid, element, 0))
+            if d["smooth"]:
+                level = dr.gather(mi.Int32, d["level"], node, valid)
+                m = mi.Float(dr.select(valid, mi.Int32(1) << level, 1))
+                _, _, _, w = _cell_of_point_dr(b1, b2, m)
+                value = mi.Color3f(0.0)
+                for k in range(3):
+                    value += w[k] * dr.gather(mi.Color3f, d["corner_value"], el * 3 + k, valid)
+            else:
+                value = dr.gather(mi.Color3f, d["value"], el, valid)
+            L = dr.select(valid, value * dr.inv_pi, 0.0)
+            return mi.Spectrum(L), pi.is_valid(), []
+
+        def aov_names(self):
+            return []
+
+        def to_string(self):
+            return "HradioRadiosityIntegrator[]"
+
+    mi.register_integrator("hradio_radiosity", lambda props: RadiosityIntegrator(props))
+    _registered = True
+
+
+def _cell_of_point_dr(b1, b2, m):
+    """drjit twin of :func:`hradio.mesh.cell_of_point`: cell (i, j, down) and corner weights."""
+    import drjit as dr
+    import mitsuba as mi
+
+    x = dr.clip(b1 * m, 0.0, m)
+    y = dr.clip(b2 * m, 0.0, m)
+    i = dr.clip(dr.floor(x), 0.0, m - 1.0)
+    j = dr.clip(dr.floor(y), 0.0, dr.maximum(m - 1.0 - i, 0.0))
+    u = x - i
+    v = y - j
+    down = (u + v > 1.0) & (i + j <= m - 2.0)
+    w0 = dr.select(down, 1.0 - v, 1.0 - u - v)
+    w1 = dr.select(down, u + v - 1.0, u)
+    w2 = dr.select(down, 1.0 - u, v)
+    return mi.Int32(i), mi.Int32(j), dr.select(down, mi.Int32(1), mi.Int32(0)), (w0, w1, w2)
+
+
+def render_solution(solution, sensor, *, mode: str = "smooth", spp: int = 4, seed: int = 0) -> np.ndarray:
+    """(H, W, 3) float32 radiance image of ``solution`` seen by Mitsuba ``sensor``."""
+    import drjit as dr
+    import mitsuba as mi
+
+    ensure_variant()
+    if mode not in RENDER_MODES:
+        raise ValueError(f"mode must be one of {RENDER_MODES}, got {mode!r}")
+    if int(spp) < 1:
+        raise ValueError(f"spp must be >= 1, got {spp!r}")
+    _register()
+    integrator = mi.load_dict({"type": "hradio_radiosity"})
+    integrator.data = solution._render_data(smooth=(mode == "smooth"))
+    image = mi.render(solution._ray_scene(), sensor=sensor, integrator=integrator, spp=int(spp), seed=int(seed))
+    out = np.array(image, dtype=np.float32)
+    dr.sync_thread()
+    return out[..., :3]
+
+
+def render_data(scene_vertices, tree, leaves, patches, n_triangles, radiosity, corner_values, *, smooth):
+    """drjit arrays the integrator reads (built once per render call)."""
+    import mitsuba as mi
+
+    e1 = scene_vertices[:, 1] - scene_vertices[:, 0]
+    e2 = scene_vertices[:, 2] - scene_vertices[:, 0]
+    nrm = np.cross(e1, e2)
+    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
+    patch_of_side = np.full(2 * n_triangles, -1, dtype=np.int32)
+    patch_of_side[2 * patches.triangle + patches.side] = np.arange(patches.n_patches, dtype=np.int32)
+    element_of_node = np.full(tree.n_nodes, -1, dtype=np.int32)
+    element_of_node[leaves] = np.arange(len(leaves), dtype=np.int32)
+
+    def f(a):
+        return mi.Float(np.ascontiguousarray(a, dtype=np.float32).ravel())
+
+    def i(a):
+        return mi.Int32(np.ascontiguousarray(a, dtype=np.int32).ravel())
+
+    data = {
+        "tri_normal": f(nrm),
+        "patch_of_side": i(patch_of_side),
+        "first_child": i(tree.first_child),
+        "cell_i": i(tree.cell[:, 0]),
+        "cell_j": i(tree.cell[:, 1]),
+        "cell_down": i(tree.cell[:, 2]),
+        "level": i(tree.level),
+        "element_of_node": i(element_of_node),
+        "max_level": tree.max_level,
+        "smooth": bool(smooth),
+    }
+    if smooth:
+        data["corner_value"] = f(corner_values)
+    else:
+        data["value"] = f(radiosity)
+    return data

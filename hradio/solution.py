@@ -1,0 +1,289 @@
+"""The result of a radiosity solve: per-element radiosity plus everything needed to show it.
+
+A :class:`Solution` holds the element geometry as arrays, the radiosity B [W/m^2] of every
+element (RGB), the solver's statistics, status and message. It renders through any Mitsuba
+sensor (the scene's own, by index, or one you pass), saves to a single ``.npz`` file that
+:func:`load_solution` reads back (a scene is solved once and viewed from anywhere later), and
+exports a PLY mesh with per-vertex colours.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import pathlib
+
+import numpy as np
+
+from .hierarchy import ElementTree
+from .mesh import Elements, Patches, make_elements
+from .scene import Scene, ShapeInfo
+
+#: Solver statuses.
+CONVERGED = "converged"
+MAX_ITERATIONS = "max_iterations"
+STOPPED = "stopped"
+BUDGET = "budget"
+
+_FORMAT = "hradio-solution-1"
+
+
+@dataclasses.dataclass(eq=False)
+class Solution:
+    """Radiosity per element, with the hierarchy and scene geometry it lives on.
+
+    Attributes
+    ----------
+    radiosity : (n_elements, 3) float64
+        B [W/m^2] per element and RGB channel.
+    stats : dict
+        ``n_elements``, ``n_patches``, ``n_pairs`` or ``n_links``, ``n_rays``, ``iterations``,
+        ``residuals`` (history of the stopping quantity), ``seconds`` (per phase) and more.
+    status : str
+        ``"converged"``, ``"max_iterations"``, ``"stopped"`` (by the callback) or ``"budget"``.
+    message : str
+        One sentence saying how the solve ended.
+    method : str
+        ``"dense"`` or ``"hierarchical"``.
+    """
+
+    scene: Scene
+    patches: Patches
+    tree: ElementTree
+    leaves: np.ndarray
+    elements: Elements
+    radiosity: np.ndarray
+    stats: dict
+    status: str
+    message: str
+    method: str
+    options: dict = dataclasses.field(default_factory=dict)
+    sensor_descriptions: list | None = None
+
+    # ------------------------------------------------------------------ element arrays
+    @property
+    def n_elements(self) -> int:
+        return self.elements.n_elements
+
+    @property
+    def success(self) -> bool:
+        return self.status == CONVERGED
+
+    @property
+    def element_vertices(self) -> np.ndarray:
+        """(n_elements, 3, 3) corners, wound counter-clockwise about the element normal."""
+        return self.elements.vertices
+
+    @property
+    def element_areas(self) -> np.ndarray:
+        return self.elements.areas
+
+    @property
+    def element_normals(self) -> np.ndarray:
+        return self.elements.normals
+
+    @property
+    def element_triangle(self) -> np.ndarray:
+        """Index of the scene triangle each element subdivides."""
+        return self.elements.triangle
+
+    @property
+    def element_side(self) -> np.ndarray:
+        """0 for the triangle's front, 1 for its back."""
+        return self.elements.side
+
+    @property
+    def element_shape(self) -> np.ndarray:
+        """Index into ``scene.shapes`` (and :attr:`shape_names`) of each element's Mitsuba shape."""
+        return self.scene.shape_index[self.elements.triangle]
+
+    @property
+    def shape_names(self) -> list:
+        return [s.name for s in self.scene.shapes]
+
+    @property
+    def element_reflectance(self) -> np.ndarray:
+        return self.elements.reflectance
+
+    @property
+    def element_emission(self) -> np.ndarray:
+        return self.elements.emission
+
+    def power(self) -> dict:
+        """Energy bookkeeping [W per channel]: emitted sum(E A), absorbed sum((1-rho) H A) with
+        H = (B - E) / rho the irradiance, and the rest (escaped through openings)."""
+        A = self.element_areas[:, None]
+        E = self.element_emission
+        rho = self.element_reflectance
+        B = self.radiosity
+        H = np.where(rho > 0, (B - E) / np.where(rho > 0, rho, 1.0), 0.0)
+        emitted = (E * A).sum(axis=0)
+        reflected = ((B - E) * A).sum(axis=0)
+        absorbed = ((1.0 - rho) * H * A).sum(axis=0)
+        return {"emitted": emitted, "reflected": reflected, "absorbed": absorbed,
+                "escaped": emitted - absorbed}
+
+    # ------------------------------------------------------------------ display
+    @property
+    def sensors(self) -> list:
+        if self.scene.sensors:
+            return list(self.scene.sensors)
+        if self.sensor_descriptions:
+            from .sensors import sensor_from_description
+
+            self.scene.sensors = [sensor_from_description(d) for d in self.sensor_descriptions]
+            return list(self.scene.sensors)
+        return []
+
+    def _sensor(self, sensor):
+        if isinstance(sensor, (int, np.integer)):
+            sensors = self.sensors
+            if not sensors:
+                raise ValueError("this solution has no sensors; pass a Mitsuba sensor object as `sensor`")
+            if not 0 <= int(sensor) < len(sensors):
+                raise IndexError(f"sensor {sensor} out of range: the scene has {len(sensors)} sensor(s)")
+            return sensors[int(sensor)]
+        return sensor
+
+    def corner_radiosity(self, *, crease_angle_deg: float | None = None) -> np.ndarray:
+        """(n_elements, 3, 3) smooth vertex radiosity at each element's corners, in the
+        scene triangle's winding (see :mod:`hradio.reconstruct`)."""
+        from .reconstruct import DEFAULT_CREASE_ANGLE_DEG, vertex_radiosity
+        from .mesh import barycentric_to_world
+
+        el = self.elements
+        corners = barycentric_to_world(self.scene.vertices[el.triangle], el.bary)
+        group = np.stack([self.scene.shape_index[el.triangle], el.side], axis=1)
+        return vertex_radiosity(
+            corners, el.normals, el.areas, group, el.level, self.radiosity,
+            scale=self.scene.scale,
+            crease_angle_deg=DEFAULT_CREASE_ANGLE_DEG if crease_angle_deg is None else crease_angle_deg,
+        )
+
+    def _render_data(self, *, smooth: bool):
+        from .render import render_data
+
+        corner = self.corner_radiosity() if smooth else None
+        return render_data(self.scene.vertices, self.tree, self.leaves, self.patches,
+                           self.scene.n_triangles, self.radiosity, corner, smooth=smooth)
+
+    def _ray_scene(self):
+        if getattr(self, "_mi_ray_scene", None) is None:
+            from .visibility import build_ray_scene
+
+            self._mi_ray_scene = build_ray_scene(self.scene.vertices)
+        return self._mi_ray_scene
+
+    def render(self, sensor=0, *, mode: str = "smooth", spp: int = 4, seed: int = 0) -> np.ndarray:
+        """Radiance image L = B / pi, (H, W, 3) float32 [W/(m^2 sr)], through ``sensor`` (index
+        into the scene's sensors, or a Mitsuba sensor). ``mode``: ``"smooth"`` (interpolated
+        vertex radiosity, crack-free across levels) or ``"flat"`` (one value per element).
+        ``spp``: samples per pixel, filtered with the sensor's own pixel filter."""
+        from .render import render_solution
+
+        return render_solution(self, self._sensor(sensor), mode=mode, spp=spp, seed=seed)
+
+    # ------------------------------------------------------------------ files
+    def save(self, path) -> None:
+        """Write the solution (geometry, hierarchy, radiosity, stats, sensors) to one ``.npz``."""
+        from .io import atomic_path
+        from .sensors import describe_sensor
+
+        sensors = self.sensor_descriptions
+        if sensors is None:
+            sensors = []
+            for s in self.scene.sensors:
+                try:
+                    sensors.append(describe_sensor(s))
+                except Exception as exc:  # an exotic sensor: keep the rest renderable
+                    sensors.append({"unsupported": f"{type(s).__name__}: {exc}"})
+        meta = {
+            "format": _FORMAT,
+            "method": self.method,
+            "status": self.status,
+            "message": self.message,
+            "options": _jsonable(self.options),
+            "stats": _jsonable(self.stats),
+            "sensors": sensors,
+            "source": self.scene.source,
+            "shapes": [dataclasses.asdict(s) for s in self.scene.shapes],
+            "warnings": list(self.scene.warnings),
+        }
+        arrays = {
+            "scene_vertices": self.scene.vertices, "scene_uvs": self.scene.uvs,
+            "scene_shape_index": self.scene.shape_index, "scene_reflectance": self.scene.reflectance,
+            "scene_emission": self.scene.emission,
+            "patch_triangle": self.patches.triangle, "patch_side": self.patches.side,
+            "patch_reflectance": self.patches.reflectance, "patch_emission": self.patches.emission,
+            "tree_patch": self.tree.patch, "tree_level": self.tree.level, "tree_cell": self.tree.cell,
+            "tree_parent": self.tree.parent, "tree_first_child": self.tree.first_child,
+            "leaves": self.leaves, "radiosity": self.radiosity,
+            "element_reflectance": self.elements.reflectance,
+        }
+        path = pathlib.Path(path)
+        if path.suffix != ".npz":
+            raise ValueError(f"{path}: solutions are saved as .npz files")
+        with atomic_path(path, ".npz") as tmp:
+            with open(tmp, "wb") as fh:
+                np.savez_compressed(fh, meta=np.array(json.dumps(meta)), **arrays)
+
+    def to_ply(self, path, *, exposure: float = 0.0, mode: str = "smooth") -> None:
+        """Write the elements as a PLY mesh with per-vertex radiosity (float) and sRGB colours
+        of the radiance B / pi (uchar). ``smooth`` uses the interpolated vertex radiosity."""
+        from .io import write_ply
+
+        n = self.n_elements
+        verts = self.element_vertices.reshape(-1, 3)
+        faces = np.arange(3 * n).reshape(n, 3)
+        if mode == "smooth":
+            cv = self.corner_radiosity()
+            back = self.elements.side == 1  # element_vertices swap corners 1 and 2 on backs
+            cv[back, 1], cv[back, 2] = cv[back, 2].copy(), cv[back, 1].copy()
+            values = cv.reshape(-1, 3)
+        else:
+            values = np.repeat(self.radiosity, 3, axis=0)
+        write_ply(path, verts, faces, values, exposure=exposure)
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, (str, int, float, bool)) or x is None:
+        return x
+    return repr(x)
+
+
+def load_solution(path) -> Solution:
+    """Read a solution written by :meth:`Solution.save`; it renders without the original scene."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such solution file")
+    try:
+        z = np.load(path, allow_pickle=False)
+        meta = json.loads(str(z["meta"]))
+    except Exception as exc:
+        raise ValueError(f"{path}: not an hradio solution file ({exc})") from None
+    if meta.get("format") != _FORMAT:
+        raise ValueError(f"{path}: unknown solution format {meta.get('format')!r} (expected {_FORMAT})")
+    shapes = [ShapeInfo(**{**s, "triangle_range": tuple(s["triangle_range"])}) for s in meta["shapes"]]
+    scene = Scene(vertices=z["scene_vertices"], uvs=z["scene_uvs"], shape_index=z["scene_shape_index"],
+                  reflectance=z["scene_reflectance"], emission=z["scene_emission"], shapes=shapes,
+                  sensors=[], source=meta["source"], warnings=meta["warnings"])
+    patches = Patches(triangle=z["patch_triangle"], side=z["patch_side"],
+                      reflectance=z["patch_reflectance"], emission=z["patch_emission"])
+    tree = ElementTree(patch=z["tree_patch"], level=z["tree_level"], cell=z["tree_cell"],
+                       parent=z["tree_parent"], first_child=z["tree_first_child"])
+    leaves = z["leaves"]
+    elements = make_elements(scene, patches, tree.patch[leaves], tree.level[leaves], tree.cell[leaves])
+    elements.reflectance = z["element_reflectance"]
+    sensors = [d for d in meta["sensors"] if "unsupported" not in d]
+    return Solution(scene=scene, patches=patches, tree=tree, leaves=leaves, elements=elements,
+                    radiosity=z["radiosity"], stats=meta["stats"], status=meta["status"],
+                    message=meta["message"], method=meta["method"], options=meta["options"],
+                    sensor_descriptions=sensors)

@@ -1,0 +1,223 @@
+"""The classic (dense) radiosity solver: every element against every other.
+
+Builds the full form factor matrix F (n x n, float32) with visibility,
+
+    F_ij = F_ij^unoccluded * H_ij,
+
+F^unoccluded from :func:`hradio.formfactor.triangle_form_factors` (point-to-polygon closed form
+integrated over the receiver by quadrature) and H_ij the visible fraction of ``n_rays`` shadow
+rays between random points of the two elements (:mod:`hradio.visibility`). Only pairs i < j are
+computed; F_ji = F_ij A_i / A_j (reciprocity, Cohen & Wallace 1993 eq. 2.32) and H_ji = H_ij.
+Pairs that cannot exchange light (one behind the other's plane, or coplanar) are culled first.
+
+Then solves (I - diag(rho) F) B = E per channel by Jacobi iteration (Cohen & Wallace 1993, §5.3),
+B^(k+1) = E + rho * (F @ B^(k)), with the stopping test of :mod:`hradio.solve.state`.
+O(n^2) memory and time: it is the simple, exact oracle the hierarchical solver is tested against.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+
+from ..errors import MemoryBudgetError
+from ..hierarchy import uniform_elements
+from ..scene import Scene
+from .state import SolverState, relative_change
+
+#: Pairs handled per batch while building F (bounds temporary memory to a few hundred MB).
+PAIR_BATCH = 1 << 21
+#: Fraction of the available memory the F matrix may take by default.
+MEMORY_FRACTION = 0.7
+
+
+def available_memory() -> int:
+    """Bytes of memory available to this process (MemAvailable on Linux)."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES"))
+
+
+def facing(rv: np.ndarray, sv: np.ndarray, tol: float) -> np.ndarray:
+    """True where some part of each triangle lies strictly in front of the other's plane."""
+    def front_of(a, b):  # some vertex of b in front of a's plane
+        n = np.cross(a[:, 1] - a[:, 0], a[:, 2] - a[:, 0])
+        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+        d = np.einsum("nkj,nj->nk", b - a[:, None, 0], n)
+        return (d > tol).any(axis=1)
+
+    return front_of(rv, sv) & front_of(sv, rv)
+
+
+def _pairs(r0: int, r1: int, n: int):
+    """Upper-triangle pairs (i, j), i in [r0, r1), j > i."""
+    rows = np.arange(r0, r1, dtype=np.int64)
+    counts = n - 1 - rows
+    i = np.repeat(rows, counts)
+    start = np.cumsum(counts) - counts
+    j = i + 1 + (np.arange(counts.sum(), dtype=np.int64) - np.repeat(start, counts))
+    return i, j
+
+
+def form_factor_matrix(elements, visibility, *, n_rays: int, scale: float, progress: bool = False):
+    """(n, n) float32 matrix F with visibility, and counts (pairs computed, pairs visible-tested)."""
+    from ..formfactor import triangle_form_factors
+
+    n = elements.n_elements
+    V = elements.vertices
+    A = elements.areas
+    F = np.zeros((n, n), dtype=np.float32)
+    tol = 1e-7 * scale
+    # row blocks with about PAIR_BATCH pairs each (a loop over batches, not over pairs)
+    cum = np.cumsum(np.arange(n - 1, -1, -1, dtype=np.int64))  # pairs in rows [0, r]
+    cuts = np.searchsorted(cum, np.arange(PAIR_BATCH, int(cum[-1]) + 1 if n else 1, PAIR_BATCH), side="left") + 1
+    bounds = np.unique(np.concatenate([[0], cuts, [n]])).tolist()
+    bar = _bar(len(bounds) - 1, "form factors", progress)
+    counts = {"pairs": n * (n - 1) // 2, "pairs_facing": 0, "pairs_nonzero": 0}
+    seconds = {"form_factors": 0.0, "visibility": 0.0}
+    for r0, r1 in zip(bounds[:-1], bounds[1:]):
+        i, j = _pairs(r0, r1, n)
+        keep = facing(V[i], V[j], tol)
+        i, j = i[keep], j[keep]
+        counts["pairs_facing"] += len(i)
+        t0 = time.perf_counter()
+        Fij = np.asarray(triangle_form_factors(V[i], V[j]), dtype=np.float64)
+        t1 = time.perf_counter()
+        nz = Fij > 0
+        i, j, Fij = i[nz], j[nz], Fij[nz]
+        counts["pairs_nonzero"] += len(i)
+        H = visibility.pair_fraction(V[i], V[j], n_rays=n_rays, stream_offset=int(r0) * n)
+        t2 = time.perf_counter()
+        Fv = Fij * H
+        F[i, j] = Fv
+        F[j, i] = Fv * A[i] / A[j]
+        seconds["form_factors"] += t1 - t0
+        seconds["visibility"] += t2 - t1
+        bar.update(1)
+    bar.close()
+    return F, counts, seconds
+
+
+def _bar(total, desc, enabled):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, disable=not enabled, leave=False, unit="batch")
+
+
+def jacobi(F, E, rho, *, rtol, max_iterations, callback=None, progress=False):
+    """Jacobi sweeps B <- E + rho * (F @ B) for all three channels at once."""
+    B = E.copy()
+    residuals = []
+    status = "max_iterations"
+    Ff = F
+    bar = _bar(max_iterations, "solve", progress)
+    it = 0
+    for it in range(1, max_iterations + 1):  # solver sweeps
+        B_new = E + rho * (Ff @ B.astype(np.float32)).astype(np.float64)
+        res = relative_change(B_new, B)
+        B = B_new
+        residuals.append(res)
+        bar.update(1)
+        if callback is not None and callback(SolverState(it, B, res)):
+            status = "stopped"
+            break
+        if res <= rtol:
+            status = "converged"
+            break
+    bar.close()
+    return B, it, residuals, status
+
+
+def solve_dense(
+    scene: Scene,
+    *,
+    max_edge: float | None = None,
+    rtol: float = 1e-6,
+    max_iterations: int = 1000,
+    n_rays: int = 4,
+    seed: int = 0,
+    memory_limit: int | None = None,
+    callback=None,
+    progress: bool = False,
+):
+    """Classic radiosity: full F matrix, Jacobi iteration.
+
+    Parameters
+    ----------
+    scene : Scene
+    max_edge : float, optional
+        Longest element edge (scene units); each triangle is split into 4^L elements (the
+        smallest L that meets it). ``None``: one element per triangle side.
+    rtol : float
+        Stop when max|B^(k) - B^(k-1)| <= rtol * max|B^(k)| (default 1e-6).
+    max_iterations : int
+        Jacobi sweeps at most (default 1000); status ``"max_iterations"`` if reached.
+    n_rays : int
+        Shadow rays per element pair for the visibility H (default 4).
+    seed : int
+        Seed of the visibility sampler (default 0): same seed, same result bit for bit.
+    memory_limit : int, optional
+        Bytes the F matrix may use; default 70% of the available memory. A larger problem is
+        refused with :class:`MemoryBudgetError` before anything is computed.
+    callback : callable, optional
+        ``callback(SolverState)`` after each sweep; return True to stop.
+    progress : bool
+        Show progress bars (default False).
+    """
+    from ..solution import Solution
+    from ..visibility import Visibility
+
+    if int(max_iterations) < 1:
+        raise ValueError(f"max_iterations must be >= 1, got {max_iterations!r}")
+    if not rtol > 0:
+        raise ValueError(f"rtol must be > 0, got {rtol!r}")
+    t0 = time.perf_counter()
+    patches, tree, leaves, elements = uniform_elements(scene, max_edge=max_edge)
+    n = elements.n_elements
+    need = n * n * 4
+    limit = int(memory_limit) if memory_limit is not None else int(MEMORY_FRACTION * available_memory())
+    if need > limit:
+        raise MemoryBudgetError(
+            f"the dense solver would need {need / 2**30:.2f} GiB for the {n} x {n} form factor matrix "
+            f"({n} elements), more than the {limit / 2**30:.2f} GiB allowed; use a larger max_edge, "
+            "or method='hierarchical'"
+        )
+    t1 = time.perf_counter()
+    visibility = Visibility(scene, seed=seed)
+    F, counts, seconds = form_factor_matrix(elements, visibility, n_rays=int(n_rays), scale=scene.scale,
+                                            progress=progress)
+    t2 = time.perf_counter()
+    B, iterations, residuals, status = jacobi(
+        F, elements.emission, elements.reflectance, rtol=rtol, max_iterations=int(max_iterations),
+        callback=callback, progress=progress,
+    )
+    t3 = time.perf_counter()
+    message = {
+        "converged": f"converged in {iterations} Jacobi sweeps (relative change {residuals[-1]:.2e} <= rtol {rtol:g})",
+        "max_iterations": f"not converged after {iterations} sweeps (relative change {residuals[-1]:.2e} > rtol {rtol:g})",
+        "stopped": f"stopped by the callback after {iterations} sweeps",
+    }[status]
+    stats = {
+        "n_triangles": scene.n_triangles,
+        "n_patches": patches.n_patches,
+        "n_elements": n,
+        "n_pairs": counts["pairs"],
+        "n_pairs_facing": counts["pairs_facing"],
+        "n_pairs_nonzero": counts["pairs_nonzero"],
+        "n_rays": visibility.rays_traced,
+        "iterations": iterations,
+        "residuals": residuals,
+        "matrix_bytes": need,
+        "seconds": {"mesh": t1 - t0, **seconds, "assemble": t2 - t1, "solve": t3 - t2, "total": t3 - t0},
+    }
+    return Solution(scene=scene, patches=patches, tree=tree, leaves=leaves, elements=elements, radiosity=B,
+                    stats=stats, status=status, message=message, method="dense",
+                    options={"max_edge": max_edge, "rtol": rtol, "max_iterations": max_iterations,
+                             "n_rays": n_rays, "seed": seed})

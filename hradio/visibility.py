@@ -1,0 +1,172 @@
+"""Visibility H between surface points: shadow rays through Mitsuba 3's ray tracer.
+
+This is the only module that traces shadow rays. The scene's triangles (every shape that was
+kept, whether or not it carries radiosity: a black one-sided wall still blocks light) are put
+in one Mitsuba mesh, and rays are tested in whole batches with ``mi.Scene.ray_test``.
+
+Self-intersection: a ray from surface point p (normal n, facing the other point) to q starts at
+p + delta * n_p and ends at q + delta * n_q, where delta = ``offset`` (default 1e-5 times the scene's
+bounding-box diagonal; Mitsuba traces in float32, so an offset far above the float32 spacing of
+the coordinates is needed). The ray's maxt is the distance between the offset points times
+(1 - 1e-4).
+
+Pair visibility H_ij (the fraction of the receiver-source transfer that is unoccluded) is
+estimated with ``n_rays`` rays between uniform random points on the two triangles, drawn from
+drjit's PCG32 with a fixed seed and the pair's index as its stream, so results are reproducible
+bit for bit, whatever the batch size.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .backend import ensure_variant
+from .scene import Scene
+
+#: Default self-intersection offset, relative to the scene's bounding-box diagonal.
+RELATIVE_OFFSET = 1e-5
+#: Rays traced per Mitsuba call (bounds the memory of one batch, about 100 bytes a ray).
+BATCH_RAYS = 1 << 22
+
+
+def build_ray_scene(vertices: np.ndarray):
+    """A Mitsuba scene holding triangles ``vertices`` (n, 3, 3) as one mesh (prim_index = row)."""
+    import mitsuba as mi
+
+    ensure_variant()
+    n = vertices.shape[0]
+    mesh = mi.Mesh("hradio_triangles", 3 * n, n, has_vertex_normals=False, has_vertex_texcoords=False)
+    params = mi.traverse(mesh)
+    params["vertex_positions"] = mi.Float(np.ascontiguousarray(vertices, dtype=np.float32).ravel())
+    params["faces"] = mi.UInt32(np.arange(3 * n, dtype=np.uint32))
+    params.update()
+    return mi.load_dict({"type": "scene", "triangles": mesh})
+
+
+class Visibility:
+    """Shadow-ray tester for one :class:`~hradio.scene.Scene`.
+
+    Parameters
+    ----------
+    scene : Scene
+        Geometry to trace against.
+    offset : float, optional
+        Self-intersection offset (scene units); default ``RELATIVE_OFFSET * scene.scale``.
+    seed : int
+        Seed of the point sampler used by :meth:`pair_fraction`.
+    """
+
+    def __init__(self, scene: Scene, *, offset: float | None = None, seed: int = 0):
+        ensure_variant()
+        self.scene = scene
+        self.offset = float(offset if offset is not None else RELATIVE_OFFSET * scene.scale)
+        self.seed = int(seed)
+        self.mi_scene = build_ray_scene(scene.vertices)
+        self.rays_traced = 0
+
+    # ------------------------------------------------------------------ points to points
+    def _test(self, o, d, maxt):
+        """Occlusion mask for one batch of drjit rays (True = blocked)."""
+        import mitsuba as mi
+
+        ray = mi.Ray3f(o, d)
+        ray.maxt = maxt
+        return self.mi_scene.ray_test(ray)
+
+    def visible_dr(self, p, n_p, q, n_q):
+        """drjit version of :meth:`visible` on mi.Point3f/mi.Vector3f arrays; returns mi.Bool."""
+        import drjit as dr
+        import mitsuba as mi
+
+        off = dr.opaque(mi.Float, self.offset)
+        o = p + n_p * off
+        t = q + n_q * off
+        d = t - o
+        dist = dr.norm(d)
+        d = d / dr.maximum(dist, 1e-30)
+        maxt = dist * dr.opaque(mi.Float, 1.0 - 1e-4)
+        blocked = self._test(o, d, maxt)
+        return ~blocked
+
+    def visible(self, origins, origin_normals, targets, target_normals) -> np.ndarray:
+        """bool (n,): True where the segment between the (offset) points is unoccluded.
+
+        ``origin_normals`` / ``target_normals`` must point to the side each point sees the other
+        from (the side that carries radiosity).
+        """
+        import drjit as dr
+        import mitsuba as mi
+
+        origins = np.asarray(origins, dtype=np.float32)
+        n = origins.shape[0]
+        out = np.empty(n, dtype=bool)
+        for s in range(0, n, BATCH_RAYS):  # batches of rays, each one drjit kernel
+            e = min(n, s + BATCH_RAYS)
+            vis = self.visible_dr(
+                mi.Point3f(np.ascontiguousarray(origins[s:e].T)),
+                mi.Vector3f(np.ascontiguousarray(np.asarray(origin_normals[s:e], np.float32).T)),
+                mi.Point3f(np.ascontiguousarray(np.asarray(targets[s:e], np.float32).T)),
+                mi.Vector3f(np.ascontiguousarray(np.asarray(target_normals[s:e], np.float32).T)),
+            )
+            dr.eval(vis)
+            out[s:e] = vis.numpy()
+        self.rays_traced += n
+        return out
+
+    # ------------------------------------------------------------------ triangles to triangles
+    def pair_fraction(self, receiver_vertices, source_vertices, *, n_rays: int = 4, stream_offset: int = 0):
+        """Visible fraction H (n,) float32 between triangle pairs, from ``n_rays`` rays each.
+
+        ``receiver_vertices`` and ``source_vertices`` are (n, 3, 3) corners wound about the normal
+        of the side that carries radiosity. Pair k uses PCG32 stream ``stream_offset + k``.
+        """
+        import drjit as dr
+        import mitsuba as mi
+
+        rv = np.asarray(receiver_vertices, dtype=np.float32)
+        sv = np.asarray(source_vertices, dtype=np.float32)
+        n = rv.shape[0]
+        out = np.empty(n, dtype=np.float32)
+        if n == 0:
+            return out
+        per = max(1, BATCH_RAYS // max(n_rays, 1))
+        for s in range(0, n, per):  # batches of pairs
+            e = min(n, s + per)
+            out[s:e] = self._pair_batch(rv[s:e], sv[s:e], n_rays, stream_offset + s).numpy()
+        self.rays_traced += n * n_rays
+        return out
+
+    def _pair_batch(self, rv, sv, n_rays, first_stream):
+        import drjit as dr
+        import mitsuba as mi
+
+        k = rv.shape[0]
+        pair = dr.arange(mi.UInt32, k)
+        idx = dr.repeat(pair, n_rays)  # pair index of each ray: 0,0,..,1,1,..
+        stream = mi.UInt64(idx) + mi.UInt64(first_stream)
+        sub = dr.arange(mi.UInt32, k * n_rays) % n_rays
+        rng = mi.PCG32(size=k * n_rays, initstate=mi.UInt64(self.seed) * 0x9E3779B97F4A7C15 + mi.UInt64(sub), initseq=stream)
+
+        def corners(v):
+            return [mi.Point3f(*[dr.gather(mi.Float, mi.Float(np.ascontiguousarray(v[:, c, a])), idx) for a in range(3)]) for c in range(3)]
+
+        def sample(c, rng):
+            u1 = rng.next_float32()
+            u2 = rng.next_float32()
+            su = dr.sqrt(u1)
+            b0 = 1 - su
+            b1 = u2 * su
+            return c[0] * b0 + c[1] * b1 + c[2] * (1 - b0 - b1)
+
+        def normal(c):
+            return dr.normalize(dr.cross(c[1] - c[0], c[2] - c[0]))
+
+        rc, sc = corners(rv), corners(sv)
+        p = sample(rc, rng)
+        q = sample(sc, rng)
+        vis = self.visible_dr(p, normal(rc), q, normal(sc))
+        frac = dr.zeros(mi.Float, k)
+        dr.scatter_reduce(dr.ReduceOp.Add, frac, dr.select(vis, 1.0, 0.0), idx)
+        frac = frac / float(n_rays)
+        dr.eval(frac)
+        return frac
