@@ -52,8 +52,8 @@ def test_exposure_is_the_stated_percentile_and_masks_apply():
     y = metrics.luminance(b[~mask])
     # Expected white level: the 99th percentile of the non-emitter luminance / 0.8 (module doc).
     assert m.white_level == pytest.approx(np.percentile(y, 99) / 0.8, rel=1e-12)
-    # Masked: the 16 emitter pixels plus those whose normalised value exceeds 1 in a channel.
-    saturated = ((b / m.white_level) > 1).any(axis=2) & ~mask
+    # Masked: the 16 emitter pixels plus those whose normalised luminance exceeds 1 (L* > 100).
+    saturated = (metrics.luminance(b / m.white_level) > 1) & ~mask
     assert m.masked_fraction == pytest.approx((16 + saturated.sum()) / mask.size)
     assert np.isnan(m.delta_e_map[:4, :4]).all()
 

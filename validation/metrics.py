@@ -19,10 +19,10 @@ its docstring:
 
   *Mask* (pixels excluded from every image metric): (a) pixels whose filter footprint sees a
   directly visible emitter (supplied by the caller, see
-  :func:`validation.reference.emitter_mask`): their value is the emitter's radiance, which is an
-  input, not a result of the solve, and is far above white; (b) pixels where the normalised
-  reference exceeds 1 in any channel ("saturated": a display clips them, and CIELAB is not
-  calibrated above L* = 100).
+  :func:`validation.references.emitter_mask`): they are far above white and their edges carry the
+  anti-aliasing noise of the light's outline rather than any radiosity error; (b) pixels where the
+  normalised reference's luminance exceeds 1 ("saturated": L* > 100, where CIELAB is not
+  calibrated and a display clips).
 
 - **relMSE** (relative mean squared error, as in Rousselle et al. 2011 and the denoising
   literature): ``mean((a - b)^2 / (b^2 + eps))`` over unmasked pixels and channels, with
@@ -45,7 +45,7 @@ LUMINANCE_WEIGHTS = np.array([0.2126, 0.7152, 0.0722])
 WHITE_PERCENTILE = 99.0
 #: Luminance that the white level maps to after normalisation (L* = 91.6).
 WHITE_LUMINANCE = 0.8
-#: Normalised reference value (any channel) above which a pixel is "saturated" and masked.
+#: Normalised reference luminance above which a pixel is "saturated" and masked (L* > 100).
 SATURATION = 1.0
 #: The eps of relMSE, in units of normalised (display-white = 1) radiance squared.
 RELMSE_EPS = 1e-2
@@ -155,7 +155,7 @@ def image_metrics(image: np.ndarray, reference: np.ndarray, *,
     white_level = float(y_white / WHITE_LUMINANCE)
     a = image / white_level
     b = reference / white_level
-    keep &= ~(b > SATURATION).any(axis=2)
+    keep &= ~(luminance(b) > SATURATION)
     delta_e = np.full(keep.shape, np.nan)
     delta_e[keep] = delta_e_2000(linear_srgb_to_lab(a[keep]), linear_srgb_to_lab(b[keep]))
     values = delta_e[keep]

@@ -1,0 +1,103 @@
+"""Command line of the validation suite.
+
+``python -m validation run [--suite quick|full] [--case NAME ...] [--method dense|hierarchical] -o DIR``
+    Run the cases, write DIR/metrics.json and DIR/index.html (images beside it); the exit status
+    is 1 if any case is outside its tolerances or failed to run.
+``python -m validation references [--suite quick|full] [--case NAME ...]``
+    Recompute the cached Mitsuba references of the cases (image, and per-element where the case
+    has one) and overwrite the cache entries.
+``python -m validation sweep CASE -o DIR [--max-edge X ...] [--spp N ...]``
+    Error against seconds for hradio (mesh resolutions) and Mitsuba (spp): DIR/sweep.png and
+    DIR/sweep.json, and the table printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from . import cases as case_registry
+
+
+def _select(suite: str, names) -> list:
+    if names:
+        unknown = [n for n in names if n not in case_registry.CASES]
+        if unknown:
+            raise SystemExit(f"unknown case(s) {', '.join(unknown)}; the cases are "
+                             f"{', '.join(case_registry.CASES)}.")
+        return [case_registry.CASES[n] for n in names]
+    return case_registry.suite(suite)
+
+
+def _print_results(results) -> None:
+    print(f"{'case':28} {'verdict':8} {'metric':18} {'value':>10} {'limit':>10}")
+    for r in results:
+        verdict = "pass" if r.passed else "FAIL"
+        if r.error:
+            print(f"{r.case.name:28} {verdict:8} error: {r.error.strip().splitlines()[-1]}")
+        for name, c in r.checks.items():
+            value = "-" if c["value"] is None else f"{c['value']:.4g}"
+            print(f"{r.case.name:28} {'ok' if c['passed'] else 'FAIL':8} {name:18} {value:>10} "
+                  f"{c['limit']:>10.4g}")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m validation",
+                                     description="Validate hradio against Mitsuba references.")
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    run = commands.add_parser("run", help="run validation cases and write a report")
+    run.add_argument("--suite", choices=case_registry.SUITES, default="quick")
+    run.add_argument("--case", action="append", help="case name (repeatable); overrides --suite")
+    run.add_argument("--method", choices=("dense", "hierarchical"), default=None,
+                     help="override every case's hradio method")
+    run.add_argument("-o", "--output", required=True, help="output directory")
+    run.add_argument("--no-progress", action="store_true")
+
+    refs = commands.add_parser("references", help="recompute the cached references")
+    refs.add_argument("--suite", choices=case_registry.SUITES, default="quick")
+    refs.add_argument("--case", action="append")
+    refs.add_argument("--no-progress", action="store_true")
+
+    sweep = commands.add_parser("sweep", help="error against time for hradio and Mitsuba")
+    sweep.add_argument("case", choices=sorted(case_registry.CASES))
+    sweep.add_argument("-o", "--output", required=True)
+    sweep.add_argument("--max-edge", type=float, action="append",
+                       help="hradio max_edge values (scene units; default: fractions of the "
+                            "scene diagonal)")
+    sweep.add_argument("--spp", type=int, action="append", help="Mitsuba spp values")
+    sweep.add_argument("--reference-spp", type=int, default=None)
+    sweep.add_argument("--method", choices=("dense", "hierarchical"), default=None)
+    sweep.add_argument("--no-progress", action="store_true")
+
+    args = parser.parse_args(argv)
+    progress = not args.no_progress
+
+    if args.command == "run":
+        from .runner import run_suite
+
+        results = run_suite(_select(args.suite, args.case), args.output, method=args.method,
+                            progress=progress)
+        _print_results(results)
+        print(f"report: {args.output}/index.html")
+        return 0 if all(r.passed for r in results) else 1
+
+    if args.command == "references":
+        from .runner import regenerate_references
+
+        for case in _select(args.suite, args.case):
+            regenerate_references(case, progress=progress)
+            print(f"{case.name}: references written")
+        return 0
+
+    from .sweep import DEFAULT_SPPS, format_table, run_sweep
+
+    table = run_sweep(case_registry.CASES[args.case], args.output, max_edges=args.max_edge,
+                      spps=args.spp or DEFAULT_SPPS, reference_spp=args.reference_spp,
+                      method=args.method, progress=progress)
+    print(format_table(table))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

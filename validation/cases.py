@@ -1,0 +1,234 @@
+"""The validation cases: one scene each, with its hradio options, its reference and its tolerances.
+
+Every tolerance carries the reason for its value (physics of the scene, noise of the reference,
+the mesh's discretisation error), set before it was measured and never loosened to pass. A case
+checks some of these metrics (see :mod:`validation.metrics` for their definitions):
+
+``delta_e_mean``, ``delta_e_p95``
+    Mean and 95th percentile of per-pixel CIEDE2000 of hradio's image against the reference.
+``relmse``
+    Relative MSE of the images (eps = 1e-2 on the exposure-normalised images).
+``element_mean``, ``element_p95``
+    Area-weighted mean and 95th percentile of the relative luminance error per element, against
+    the exact radiosity where the case has one (``expected_radiosity``), otherwise against
+    Mitsuba's per-element estimate (``element_samples`` rays per element).
+``shape_average``
+    Largest relative luminance error of hradio's area-weighted average over the elements of one
+    (shape, side) against the same average of Mitsuba's per-element estimate.
+``face_average``
+    Largest relative error of hradio's area-weighted face averages against published values
+    (``face_averages``).
+
+Scene paths are relative to the repository root (``../shared/...`` reaches the third-party scenes
+beside it, read in place).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+#: The repository root: the parent of the ``validation`` package.
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+
+@dataclasses.dataclass(frozen=True)
+class Tolerance:
+    """An upper limit on one metric and why it has that value."""
+
+    limit: float
+    reason: str
+
+
+@dataclasses.dataclass(frozen=True)
+class Case:
+    """One validation case (see the module docstring)."""
+
+    name: str
+    #: Scene file, relative to the repository root.
+    scene: str
+    description: str
+    #: Index of the scene's sensor to render through.
+    sensor: int = 0
+    #: (width, height) replacing the sensor's film size; None keeps the scene's own.
+    resolution: tuple[int, int] | None = None
+    #: Samples per pixel of the Mitsuba reference image.
+    reference_spp: int = 1024
+    #: Seed of the reference (image and elements).
+    seed: int = 0
+    #: Rays per element for Mitsuba's per-element radiosity (a square number); 0 = none.
+    element_samples: int = 0
+    #: ``hradio.load_scene(..., non_diffuse=...)``.
+    non_diffuse: str = "albedo"
+    #: Keyword arguments of ``hradio.solve`` (method, max_edge, rtol, ...).
+    solve_options: dict = dataclasses.field(default_factory=dict)
+    #: ``Solution.render`` mode and samples per pixel. 64, not hradio's default 4: with 4 the
+    #: coverage of a pixel on an edge between two surfaces is quantised to 1/4 and its error
+    #: (up to 1/8 of the contrast) shows as CIEDE2000 lines along every edge, which is
+    #: anti-aliasing noise, not radiosity error (rendering costs ~1 ms per spp at 64 x 64).
+    render_mode: str = "smooth"
+    render_spp: int = 64
+    #: Exclude directly visible emitters from the image metrics (and from the white level).
+    #: False where the emitters are the scene (the furnace): their displayed radiance
+    #: B / pi = (E + rho H) / pi is then the solved quantity, in both hradio and Mitsuba.
+    mask_emitters: bool = True
+    #: Exact radiosity of every element [W/m^2] (RGB), where the physics gives one.
+    expected_radiosity: tuple[float, float, float] | None = None
+    #: Published area-weighted face averages of the radiosity [W/m^2]: floor, ceiling, sides.
+    face_averages: dict | None = None
+    #: Metric name -> Tolerance.
+    tolerances: dict = dataclasses.field(default_factory=dict)
+
+    @property
+    def scene_path(self) -> Path:
+        return (REPO_ROOT / self.scene).resolve()
+
+
+# ------------------------------------------------------------------------------- reasons
+# Reasons shared by several tolerances, written once.
+_KERNEL = ("hradio's form-factor kernels are accurate to 1e-5 relative on separated pairs and "
+           "1e-4 on pairs sharing an edge (hradio/formfactor/kernels.py); in a closed uniform box "
+           "B = E / (1 - rho s) with s = sum_j F_ij, so dB/B = rho ds / (1 - rho s) = ds at "
+           "rho = 0.5: the element error is the row-sum error, about 1e-4")
+_FURNACE_NOISE = ("hradio's image is uniform and exact, so the difference is the reference's noise "
+                  "alone: in the furnace only Russian roulette varies (about 18 % per path after "
+                  "5 bounces at rho = 0.5), i.e. ~0.6 % per pixel at 1024 spp and ~1.1 % at 256, "
+                  "which is 0.1-0.2 CIEDE2000 at L* ~ 92 (S_L = 1.63)")
+_CUBE_FACES = ("the face averages converge at second order in the element size (measured on this "
+               "scene: the ceiling's error falls 4x per subdivision level, 3.7 % at two triangles "
+               "per face -> 0.92, 0.24, 0.061, 0.015 %), so at subdivision level {level} "
+               "(max_edge {edge}) hradio is ~4 % / 4^{level} off; the published values come from "
+               "a 32 x 32 refinement, itself ~4 % / 4^5 = 0.004 % off; tolerance 2x their sum")
+_MESH_IMAGE = ("perceptual acceptance at this mesh: a mean CIEDE2000 of {mean} is below one "
+               "just-noticeable difference (about 1 to 2.3); the reference's noise at {spp} spp "
+               "adds ~{noise} (0.26 at 1024 spp for the Cornell box, mitsuba-notes.md, scaling as "
+               "1/sqrt(spp))")
+_MESH_P95 = ("the worst 5 % of pixels are shadow boundaries and corners, where a mesh of edge "
+             "{edge} cannot follow the radiosity; {p95} allows visible but local error there")
+
+
+def _furnace(name, *, resolution, spp, max_edge, quick):
+    return Case(
+        name=name,
+        scene="scenes/furnace-box.xml",
+        description="Closed unit box, rho = 0.5 and E = 1 W/m^2 on every face: B = E / (1 - rho) "
+                    "= 2 W/m^2 on every element exactly, for any mesh (scene header; the furnace "
+                    "test)." + (" Quick variant." if quick else ""),
+        resolution=resolution,
+        reference_spp=spp,
+        solve_options={"method": "dense", "max_edge": max_edge},
+        expected_radiosity=(2.0, 2.0, 2.0),
+        mask_emitters=False,
+        tolerances={
+            "element_mean": Tolerance(2.5e-5, "exact value; " + _KERNEL + ": the 1e-4 bound applies "
+                                      "only to adjacent pairs, which carry at most ~1/4 of a row "
+                                      "sum; Jacobi stops at rtol 1e-6, F is float32 (6e-8)"),
+            "element_p95": Tolerance(5e-5, "as element_mean, for the elements along the box's edges "
+                                     "(most adjacent pairs), 2x margin"),
+            "delta_e_mean": Tolerance(0.5, _FURNACE_NOISE),
+            "delta_e_p95": Tolerance(1.0, _FURNACE_NOISE + "; p95 of |noise| ~ 2.5x its mean"),
+        },
+    )
+
+
+def _cube(name, *, resolution, spp, max_edge, level, quick):
+    return Case(
+        name=name,
+        scene="scenes/cube-emitting-floor.xml",
+        description="Closed unit cube, floor emits E = 1 W/m^2, rho = 0.5 everywhere; hradio's "
+                    "area-weighted face averages against the published converged values (scene "
+                    "header) and its image against Mitsuba." + (" Quick variant." if quick else ""),
+        resolution=resolution,
+        reference_spp=spp,
+        solve_options={"method": "dense", "max_edge": max_edge},
+        face_averages={"floor": 1.104364, "ceiling": 0.171216, "sides": 0.181105},
+        tolerances={
+            "face_average": Tolerance(2 * (0.04 / 4**level + 0.04 / 4**5),
+                                      _CUBE_FACES.format(level=level, edge=max_edge)),
+            "delta_e_mean": Tolerance(1.0, _MESH_IMAGE.format(mean="1.0", spp=spp,
+                                      noise=f"{0.26 * (1024 / spp) ** 0.5:.2f}")),
+            "delta_e_p95": Tolerance(3.0, _MESH_P95.format(edge=max_edge, p95="3.0")),
+        },
+    )
+
+
+def _cornell(name, *, resolution, spp, max_edge, element_samples, quick):
+    mean, p95 = (2.0, 6.0) if quick else (1.0, 3.0)
+    return Case(
+        name=name,
+        scene="scenes/cornell-box.xml",
+        description="Cornell's published box (mm): hradio's image and per-element radiosity "
+                    "against Mitsuba's path tracer on the same triangles."
+                    + (" Quick variant." if quick else ""),
+        resolution=resolution,
+        reference_spp=spp,
+        element_samples=element_samples,
+        solve_options={"method": "dense", "max_edge": max_edge},
+        tolerances={
+            "delta_e_mean": Tolerance(mean, _MESH_IMAGE.format(
+                mean=mean, spp=spp, noise=f"{0.26 * (1024 / spp) ** 0.5:.2f}")),
+            "delta_e_p95": Tolerance(p95, _MESH_P95.format(edge=max_edge, p95=p95)),
+            "element_mean": Tolerance(0.05 if quick else 0.03, (
+                "per element: the reference's own noise alone gives sqrt(2/pi) x its relative "
+                "standard error (3.3 % at 1024 rays, 1.6 % at 4096, measured; element_reference_"
+                "rel_se in the report), i.e. 2.6 % or 1.3 %; hradio's discretisation and its 4 "
+                "shadow rays per pair (partly occluded pairs are noisy) are allowed ~2 % more")),
+            "shape_average": Tolerance(0.02, (
+                "per (shape, side) average: the reference's noise shrinks to <= 0.5 % (3.3 % over "
+                ">= 40 elements); the face averages of the cube converge to 0.06 % at this "
+                "subdivision level, and hradio's visibility noise averages out over a shape; "
+                "2 % = 3 noise sigmas + 0.5 % for the occluded shapes")),
+        },
+    )
+
+
+def _modern_hall(name, *, resolution, spp, max_edge, quick):
+    return Case(
+        name=name,
+        scene="../shared/scenes/modern-hall/scene.xml",
+        description="Modern Hall (NewSee2l035, CC BY 3.0), ~31k triangles, mixed materials mapped "
+                    "with non_diffuse='albedo' on both sides (glass removed); hradio's image "
+                    "against Mitsuba's path tracer of the same mapped scene."
+                    + (" Quick variant." if quick else ""),
+        resolution=resolution,
+        reference_spp=spp,
+        non_diffuse="albedo",
+        solve_options={"method": "hierarchical", "max_edge": max_edge},
+        tolerances={
+            "delta_e_mean": Tolerance(3.0 if quick else 2.0, (
+                "a large interior lit by small lights: one element per input triangle or coarser "
+                "cannot follow the light pools and contact shadows; a mean below 3 (quick) or 2 "
+                "(full) CIEDE2000 is 'same picture, visibly different in places'; the reference "
+                f"noise at {spp} spp is a large part of it in the dim regions")),
+        },
+    )
+
+
+#: Every case, by name.
+CASES = {case.name: case for case in (
+    _furnace("furnace-box", resolution=(128, 128), spp=1024, max_edge=0.125, quick=False),
+    _furnace("furnace-box-quick", resolution=(48, 48), spp=256, max_edge=0.25, quick=True),
+    _cube("cube-emitting-floor", resolution=(128, 128), spp=1024, max_edge=0.125, level=4,
+          quick=False),
+    _cube("cube-emitting-floor-quick", resolution=(48, 48), spp=512, max_edge=0.25, level=3,
+          quick=True),
+    _cornell("cornell-box", resolution=(256, 256), spp=2048, max_edge=35.0,
+             element_samples=4096, quick=False),
+    _cornell("cornell-box-quick", resolution=(64, 64), spp=512, max_edge=70.0,
+             element_samples=1024, quick=True),
+    _modern_hall("modern-hall", resolution=(320, 180), spp=1024, max_edge=None, quick=False),
+    _modern_hall("modern-hall-quick", resolution=(96, 54), spp=128, max_edge=None, quick=True),
+)}
+
+#: Suite name -> case names.
+SUITES = {
+    "quick": [n for n in CASES if n.endswith("-quick")],
+    "full": [n for n in CASES if not n.endswith("-quick")],
+}
+
+
+def suite(name: str) -> list:
+    """The cases of suite ``name`` (``quick`` or ``full``)."""
+    if name not in SUITES:
+        raise ValueError(f"unknown suite {name!r}; choose one of: {', '.join(SUITES)}")
+    return [CASES[n] for n in SUITES[name]]

@@ -1,0 +1,153 @@
+"""Error against wall-clock time: hradio over mesh resolutions, Mitsuba over samples per pixel.
+
+For one case, both methods are measured against one high-spp Mitsuba reference of the same
+Scene and sensor (``reference_spp`` samples, its own seed, cached): hradio's mean CIEDE2000 at each
+``max_edge`` (seconds = solve + render), Mitsuba's at each spp (seconds = ``mi.render`` of a fresh
+seed, after a warm-up render so kernel compilation is not counted). The chart ``sweep.png`` plots
+both on log-log axes with the target mean CIEDE2000 of 1.0; ``sweep.json`` holds the table and the
+seconds each method needs to reach the target, interpolated linearly in log(seconds) against
+log(error) between the two measurements that straddle it (the first crossing), or ``"not
+reached"``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import metrics as m
+from .cases import Case
+
+#: Mean CIEDE2000 that counts as "converged" (about one just-noticeable difference).
+TARGET_DELTA_E = 1.0
+#: Default hradio max_edge values, as fractions of the scene's bounding-box diagonal.
+DEFAULT_EDGE_FRACTIONS = (1 / 4, 1 / 8, 1 / 16, 1 / 32)
+#: Default Mitsuba samples per pixel.
+DEFAULT_SPPS = (1, 4, 16, 64, 256)
+#: Seed base of the reference (the sweep's own renders use other seeds).
+REFERENCE_SEED = 7_777
+
+
+def seconds_to_target(seconds, errors, target: float = TARGET_DELTA_E):
+    """Seconds at which ``errors`` first falls to ``target``, interpolated in log-log between
+    the straddling points (sorted by seconds); the first point if it is already below;
+    ``None`` if never reached."""
+    order = np.argsort(seconds)
+    t = np.asarray(seconds, dtype=np.float64)[order]
+    e = np.asarray(errors, dtype=np.float64)[order]
+    if e.size == 0:
+        return None
+    if e[0] <= target:
+        return float(t[0])
+    for i in range(1, e.size):  # loop over a handful of sweep points
+        if e[i] <= target < e[i - 1]:
+            x0, x1 = math.log(t[i - 1]), math.log(t[i])
+            y0, y1 = math.log(e[i - 1]), math.log(e[i])
+            return float(math.exp(x0 + (math.log(target) - y0) * (x1 - x0) / (y1 - y0)))
+    return None
+
+
+def run_sweep(case: Case, output_dir, *, max_edges=None, spps=DEFAULT_SPPS,
+              reference_spp: int | None = None, method: str | None = None,
+              progress: bool = True) -> dict:
+    """Run the sweep for ``case``; write ``sweep.png`` and ``sweep.json`` into ``output_dir`` and
+    return the table (see the module docstring)."""
+    import hradio
+    import mitsuba as mi
+    import drjit as dr
+    from tqdm import tqdm
+
+    from .references import emitter_mask, mitsuba_scene, reference, scene_sensor
+    from .runner import load_case_scene, solve_options
+
+    output_dir = Path(output_dir)
+    output_dir.mkdir(parents=True, exist_ok=True)
+    scene = load_case_scene(case)
+    if max_edges is None:
+        max_edges = [scene.scale * f for f in DEFAULT_EDGE_FRACTIONS]
+    reference_spp = reference_spp or 4 * case.reference_spp
+    truth = reference(scene, case.sensor, spp=reference_spp, seed=REFERENCE_SEED,
+                      progress=progress)
+    mask = emitter_mask(scene, case.sensor)
+
+    hradio_rows = []
+    for max_edge in tqdm(max_edges, desc="hradio sweep", disable=not progress):
+        clock = time.perf_counter()
+        solution = hradio.solve(scene, **solve_options(case, method, max_edge=float(max_edge)))
+        image = solution.render(case.sensor, mode=case.render_mode, spp=case.render_spp)
+        seconds = time.perf_counter() - clock
+        error = m.image_metrics(image, truth, emitter_mask=mask).delta_e_mean
+        hradio_rows.append({"max_edge": float(max_edge), "n_elements": int(len(solution.radiosity)),
+                            "seconds": seconds, "delta_e_mean": error})
+
+    mi_scene = mitsuba_scene(scene)
+    sensor = scene_sensor(scene, case.sensor)
+    dr.eval(mi.render(mi_scene, sensor=sensor, spp=1, seed=1))  # warm-up: compile the kernels
+    mitsuba_rows = []
+    for index, spp in enumerate(tqdm(spps, desc="mitsuba sweep", disable=not progress)):
+        clock = time.perf_counter()
+        image = mi.render(mi_scene, sensor=sensor, spp=int(spp), seed=101 + index)
+        image = np.array(image)[..., :3]  # forces evaluation
+        seconds = time.perf_counter() - clock
+        error = m.image_metrics(image, truth, emitter_mask=mask).delta_e_mean
+        mitsuba_rows.append({"spp": int(spp), "seconds": seconds, "delta_e_mean": error})
+
+    def reach(rows):
+        t = seconds_to_target([r["seconds"] for r in rows], [r["delta_e_mean"] for r in rows])
+        return "not reached" if t is None else t
+
+    table = {"case": case.name, "reference_spp": reference_spp, "target_delta_e": TARGET_DELTA_E,
+             "hradio": hradio_rows, "mitsuba": mitsuba_rows,
+             "seconds_to_target": {"hradio": reach(hradio_rows), "mitsuba": reach(mitsuba_rows)}}
+    _write(output_dir, table)
+    return table
+
+
+def format_table(table: dict) -> str:
+    """The sweep as plain text."""
+    lines = [f"sweep of {table['case']} (reference {table['reference_spp']} spp)",
+             f"{'method':8} {'setting':>16} {'seconds':>10} {'mean dE00':>10}"]
+    for r in table["hradio"]:
+        lines.append(f"{'hradio':8} {'max_edge ' + format(r['max_edge'], '.4g'):>16} "
+                     f"{r['seconds']:10.3f} {r['delta_e_mean']:10.3f}")
+    for r in table["mitsuba"]:
+        lines.append(f"{'mitsuba':8} {'spp ' + str(r['spp']):>16} {r['seconds']:10.3f} "
+                     f"{r['delta_e_mean']:10.3f}")
+    for name, t in table["seconds_to_target"].items():
+        shown = t if isinstance(t, str) else f"{t:.3f} s"
+        lines.append(f"seconds to mean dE00 {table['target_delta_e']}: {name} {shown}")
+    return "\n".join(lines)
+
+
+def _write(output_dir: Path, table: dict) -> None:
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .report import _atomic_write_text, save_figure
+
+    figure, axes = plt.subplots(figsize=(6.0, 4.5))
+    for name, rows, label_key in (("hradio", table["hradio"], "max_edge"),
+                                  ("Mitsuba path", table["mitsuba"], "spp")):
+        x = [r["seconds"] for r in rows]
+        y = [r["delta_e_mean"] for r in rows]
+        axes.loglog(x, y, "o-", label=name)
+        for r in rows:
+            axes.annotate(f"{r[label_key]:.3g}", (r["seconds"], r["delta_e_mean"]),
+                          textcoords="offset points", xytext=(4, 4), fontsize=7)
+    axes.axhline(table["target_delta_e"], color="0.5", linestyle="--",
+                 label=f"mean CIEDE2000 = {table['target_delta_e']}")
+    axes.set_xlabel("wall-clock seconds")
+    axes.set_ylabel("mean CIEDE2000 against the reference")
+    axes.set_title(f"{table['case']}: error against time")
+    axes.legend()
+    axes.grid(True, which="both", alpha=0.3)
+    save_figure(figure, output_dir / "sweep.png")
+    plt.close(figure)
+    _atomic_write_text(output_dir / "sweep.json", json.dumps(table, indent=2) + "\n")
