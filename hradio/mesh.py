@@ -229,3 +229,27 @@ def _textured_triangles(scene: Scene, triangle: np.ndarray) -> np.ndarray:
         return np.zeros(len(triangle), dtype=bool)
     flags = np.asarray(flags, dtype=bool)
     return flags[scene.shape_index[triangle]]
+
+
+def max_edge_for_budget(scene: Scene, n_elements: int) -> float:
+    """The largest ``max_edge`` whose uniform 4^L meshing of ``scene`` gives at most
+    ``n_elements`` elements (bisection on a log scale; at least one element per patch)."""
+    patches = patches_of(scene)
+    v = scene.vertices[patches.triangle]
+    edges = np.linalg.norm(v - np.roll(v, -1, axis=1), axis=2).max(axis=1)
+
+    def count(max_edge):
+        L = np.ceil(np.log2(np.maximum(edges / max_edge, 1.0)) - 1e-12)
+        return float(np.sum(4.0**L))
+
+    hi = float(edges.max()) if edges.size else 1.0
+    if count(hi) >= n_elements:
+        return hi
+    lo = hi / 2.0**20
+    for _ in range(60):  # bisection steps
+        mid = np.sqrt(lo * hi)
+        if count(mid) > n_elements:
+            lo = mid
+        else:
+            hi = mid
+    return hi

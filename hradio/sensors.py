@@ -60,7 +60,7 @@ def sensor_from_description(desc: dict):
 
     film = desc["film"]
     rfilter = {"type": film["rfilter"]["type"]}
-    if rfilter["type"] in ("tent", "box"):
+    if rfilter["type"] == "tent":
         rfilter["radius"] = film["rfilter"]["radius"]
     d = {
         "type": desc["type"],

@@ -1,0 +1,51 @@
+"""Small scenes built directly from arrays, for tests that need no XML import."""
+
+from __future__ import annotations
+
+import pathlib
+
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+SCENES = ROOT / "scenes"
+SHARED_SCENES = ROOT.parent / "shared" / "scenes"
+
+
+def quad_triangles(quad):
+    q = np.asarray(quad, dtype=float)
+    return [q[[0, 1, 2]], q[[0, 2, 3]]]
+
+
+def box_quads(size=(1.0, 1.0, 1.0)):
+    """Inward-facing quads of the box [0, sx] x [0, sy] x [0, sz]: floor, ceiling, 4 walls."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("make_test_scenes", SCENES / "make_test_scenes.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.box_faces(size)
+
+
+def array_scene(triangles, reflectance, emission, *, twosided=None, shape_index=None, sensors=()):
+    """A hradio Scene from explicit triangles (n, 3, 3), front reflectance (n, 3) or (3,),
+    front emission (n, 3) or (3,); ``twosided`` (n,) bool copies the reflectance to the back."""
+    from hradio.scene import BACK, FRONT, Scene, ShapeInfo
+
+    v = np.asarray(triangles, dtype=float).reshape(-1, 3, 3)
+    n = len(v)
+    refl = np.zeros((n, 2, 3))
+    emis = np.zeros((n, 2, 3))
+    refl[:, FRONT] = np.broadcast_to(np.asarray(reflectance, float), (n, 3))
+    emis[:, FRONT] = np.broadcast_to(np.asarray(emission, float), (n, 3))
+    if twosided is not None:
+        ts = np.asarray(twosided, bool)
+        refl[ts, BACK] = refl[ts, FRONT]
+    si = np.zeros(n, np.int32) if shape_index is None else np.asarray(shape_index, np.int32)
+    shapes = [ShapeInfo(index=k, name=f"shape_{k}", kind="mesh", bsdf_type="diffuse", mapping="diffuse",
+                        twosided=False, emitter=bool(emis[si == k].any()),
+                        triangle_range=(int(np.nonzero(si == k)[0].min()), int(np.nonzero(si == k)[0].max()) + 1))
+              for k in range(int(si.max()) + 1)]
+    return Scene(vertices=v, uvs=np.zeros((n, 3, 2)), shape_index=si, reflectance=refl, emission=emis,
+                 shapes=shapes, sensors=list(sensors))
+
+
