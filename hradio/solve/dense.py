@@ -45,15 +45,42 @@ def available_memory() -> int:
     return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES"))
 
 
-def facing(rv: np.ndarray, sv: np.ndarray, tol: float) -> np.ndarray:
-    """True where some part of each triangle lies strictly in front of the other's plane."""
-    def front_of(a, b):  # some vertex of b in front of a's plane
-        n = np.cross(a[:, 1] - a[:, 0], a[:, 2] - a[:, 0])
-        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
-        d = np.einsum("nkj,nj->nk", b - a[:, None, 0], n)
-        return (d > tol).any(axis=1)
+class FacingTest:
+    """Whole-array test of which element pairs can exchange light: some part of each triangle
+    lies strictly (beyond ``tol``) in front of the other's plane. Runs as one drjit kernel over
+    index arrays, so no (pairs, 3, 3) copies are made."""
 
-    return front_of(rv, sv) & front_of(sv, rv)
+    def __init__(self, vertices: np.ndarray, tol: float):
+        import mitsuba as mi
+
+        n = np.cross(vertices[:, 1] - vertices[:, 0], vertices[:, 2] - vertices[:, 0])
+        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+        d = np.einsum("ij,ij->i", n, vertices[:, 0])
+        self.v = [mi.Vector3f(*(mi.Float(np.ascontiguousarray(vertices[:, c, a], dtype=np.float32)) for a in range(3)))
+                  for c in range(3)]
+        self.n = mi.Vector3f(*(mi.Float(np.ascontiguousarray(n[:, a], dtype=np.float32)) for a in range(3)))
+        self.d = mi.Float(d.astype(np.float32))
+        self.tol = float(tol)
+
+    def __call__(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        import drjit as dr
+        import mitsuba as mi
+
+        ii = mi.UInt32(i.astype(np.uint32))
+        jj = mi.UInt32(j.astype(np.uint32))
+        tol = dr.opaque(mi.Float, self.tol)
+
+        def front_of(a, b):  # some corner of triangle b in front of the plane of a
+            na = dr.gather(mi.Vector3f, self.n, a)
+            da = dr.gather(mi.Float, self.d, a)
+            hit = mi.Bool(False)
+            for c in range(3):
+                hit |= dr.dot(na, dr.gather(mi.Vector3f, self.v[c], b)) - da > tol
+            return hit
+
+        mask = front_of(ii, jj) & front_of(jj, ii)
+        dr.eval(mask)
+        return mask.numpy().astype(bool)
 
 
 def _pairs(r0: int, r1: int, n: int):
@@ -74,7 +101,7 @@ def form_factor_matrix(elements, visibility, *, n_rays: int, scale: float, progr
     V = elements.vertices
     A = elements.areas
     F = np.zeros((n, n), dtype=np.float32)
-    tol = 1e-7 * scale
+    facing = FacingTest(V, 1e-6 * scale)  # float32 planes: tolerance well above their rounding
     # row blocks with about PAIR_BATCH pairs each (a loop over batches, not over pairs)
     cum = np.cumsum(np.arange(n - 1, -1, -1, dtype=np.int64))  # pairs in rows [0, r]
     cuts = np.searchsorted(cum, np.arange(PAIR_BATCH, int(cum[-1]) + 1 if n else 1, PAIR_BATCH), side="left") + 1
@@ -84,7 +111,7 @@ def form_factor_matrix(elements, visibility, *, n_rays: int, scale: float, progr
     seconds = {"form_factors": 0.0, "visibility": 0.0}
     for r0, r1 in zip(bounds[:-1], bounds[1:]):
         i, j = _pairs(r0, r1, n)
-        keep = facing(V[i], V[j], tol)
+        keep = facing(i, j)
         i, j = i[keep], j[keep]
         counts["pairs_facing"] += len(i)
         t0 = time.perf_counter()
