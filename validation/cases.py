@@ -173,11 +173,13 @@ def _cornell(name, *, resolution, spp, max_edge, element_samples, quick):
                 "standard error (3.3 % at 1024 rays, 1.6 % at 4096, measured; element_reference_"
                 "rel_se in the report), i.e. 2.6 % or 1.3 %; hradio's discretisation and its 4 "
                 "shadow rays per pair (partly occluded pairs are noisy) are allowed ~2 % more")),
-            "shape_average": Tolerance(0.02, (
-                "per (shape, side) average: the reference's noise shrinks to <= 0.5 % (3.3 % over "
-                ">= 40 elements); the face averages of the cube converge to 0.06 % at this "
-                "subdivision level, and hradio's visibility noise averages out over a shape; "
-                "2 % = 3 noise sigmas + 0.5 % for the occluded shapes")),
+            "shape_average": Tolerance(0.02 if quick else 0.015, (
+                "per (shape, side) average: the reference's noise shrinks to <= 0.2 % (its "
+                "standard error over a shape's elements); with occlusion hradio's shape averages "
+                "converge at first order in the element size, not second as in the open cube: "
+                "measured on this scene, the short block is -1.8 % at max_edge 70 and -0.9 % at "
+                "35, the walls -0.5 % and -0.2 % (shadow boundaries cut elements); the limit is "
+                "that first-order error at this mesh plus 3 noise sigmas")),
         },
     )
 

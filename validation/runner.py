@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import time
 import traceback
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -73,7 +74,10 @@ def load_case_scene(case: Case):
     if not path.is_file():
         raise FileNotFoundError(f"case {case.name!r}: scene file {path} does not exist "
                                 f"(the case names {case.scene!r}, relative to the repository root).")
-    scene = hradio.load_scene(str(path), non_diffuse=case.non_diffuse)
+    with warnings.catch_warnings():
+        # The lossy mappings are kept in scene.warnings (and shown in the report).
+        warnings.simplefilter("ignore", hradio.HradioWarning)
+        scene = hradio.load_scene(str(path), non_diffuse=case.non_diffuse)
     if case.resolution is not None:
         # In place: the solution renders through scene.sensors and the references use the same
         # object (this Scene was loaded for this case alone).
@@ -137,7 +141,8 @@ def run_case(case: Case, output_dir, *, method: str | None = None, progress: boo
         result.timings["solve"] = time.perf_counter() - clock
         result.stats = {"status": getattr(solution, "status", None),
                         "message": getattr(solution, "message", None),
-                        **json_safe(dict(solution.stats))}
+                        **json_safe(dict(solution.stats)),
+                        "scene_warnings": list(scene.warnings)}
 
         clock = time.perf_counter()
         image = np.asarray(solution.render(case.sensor, mode=case.render_mode,
