@@ -1,6 +1,6 @@
 """The ``hradio`` command line: render a scene (or a saved solution) to OpenEXR, describe a scene.
 
-    hradio render SCENE.xml -o OUT.exr [--method dense|hierarchical] [--max-edge L]
+    hradio render SCENE.xml -o OUT.exr [--method hierarchical|dense] [--max-edge L] [--eps E] [--min-area A]
                   [--sensor N|all] [--mode smooth|flat] [--spp N] [--png] [--exposure S]
                   [--save-solution SOL.npz]
     hradio render SOL.npz -o OUT.exr ...      (re-render a saved solution, no solve)
@@ -28,9 +28,16 @@ def _parser():
     r = sub.add_parser("render", help="solve a scene and render it to OpenEXR")
     r.add_argument("scene", help="Mitsuba 3 XML scene, or a solution .npz saved by --save-solution")
     r.add_argument("-o", "--output", required=True, help="output .exr (with --sensor all: NAME_<i>.exr)")
-    r.add_argument("--method", default=None, help="solver (default: the library default)")
+    r.add_argument("--method", default="hierarchical", choices=("hierarchical", "dense"),
+                   help="solver (default hierarchical)")
     r.add_argument("--max-edge", type=float, default=None,
-                   help=f"longest element edge in scene units (default: about {DEFAULT_ELEMENT_BUDGET} elements)")
+                   help="dense: longest element edge in scene units (default: about "
+                        f"{DEFAULT_ELEMENT_BUDGET} elements); hierarchical: the finest element edge "
+                        "(sets --min-area to an equilateral triangle of that edge)")
+    r.add_argument("--eps", type=float, default=None,
+                   help="hierarchical: refinement threshold, a fraction of the emitted power (default 2e-5)")
+    r.add_argument("--min-area", type=float, default=None,
+                   help="hierarchical: smallest element area, scene units^2 (default 1e-5 of the total area)")
     r.add_argument("--sensor", default="0", help="sensor index, or 'all' (default 0)")
     r.add_argument("--mode", choices=("smooth", "flat"), default="smooth", help="display reconstruction")
     r.add_argument("--spp", type=int, default=16, help="samples per pixel (default 16)")
@@ -76,18 +83,29 @@ def _render(args):
         for w in caught:
             print(f"warning: {w.message}", file=sys.stderr)
         timings["import"] = time.perf_counter() - t0
-        max_edge = args.max_edge
-        if max_edge is None:
-            max_edge = max_edge_for_budget(scene, DEFAULT_ELEMENT_BUDGET)
-        print(f"{src}: {scene.n_triangles} triangles, {len(scene.shapes)} shapes; max_edge {max_edge:.4g}",
+        options = {"rtol": args.rtol, "progress": not args.quiet}
+        if args.method == "dense":
+            if args.eps is not None or args.min_area is not None:
+                raise SystemExit("hradio: --eps and --min-area apply to --method hierarchical; use --max-edge")
+            options["max_edge"] = args.max_edge or max_edge_for_budget(scene, DEFAULT_ELEMENT_BUDGET)
+            setting = f"max_edge {options['max_edge']:.4g}"
+        else:
+            if args.eps is not None:
+                options["eps"] = args.eps
+            if args.min_area is not None:
+                options["min_area"] = args.min_area
+            elif args.max_edge is not None:
+                options["min_area"] = 3**0.5 / 4 * args.max_edge**2
+            setting = ", ".join(f"{k} {v:.4g}" for k, v in options.items() if k in ("eps", "min_area")) or "defaults"
+        print(f"{src}: {scene.n_triangles} triangles, {len(scene.shapes)} shapes; {args.method} ({setting})",
               file=sys.stderr)
-        solution = hradio.solve(scene, method=args.method, max_edge=max_edge, rtol=args.rtol,
-                                progress=not args.quiet)
+        solution = hradio.solve(scene, method=args.method, **options)
         for phase, sec in solution.stats.get("seconds", {}).items():
             if phase != "total":
                 timings[f"solve: {phase}"] = sec
-        print(f"solve ({solution.method}): {solution.message}; {solution.stats['n_elements']} elements",
-              file=sys.stderr)
+        links = solution.stats.get("n_links", solution.stats.get("n_pairs_nonzero"))
+        print(f"solve ({solution.method}): {solution.message}; {solution.stats['n_elements']} elements, "
+              f"{links} links", file=sys.stderr)
         if args.save_solution:
             solution.save(args.save_solution)
     sensors = _sensor_list(args.sensor, len(solution.sensors))

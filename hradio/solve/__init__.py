@@ -2,15 +2,17 @@
 
 ``SOLVE_METHODS`` maps a method name to its solver; :func:`solve` validates the name and
 dispatches. ``dense`` (:mod:`hradio.solve.dense`) is the classic all-pairs method, kept as the
-oracle the hierarchical solver is tested against.
+oracle the hierarchical solver is tested against; ``hierarchical``
+(:mod:`hradio.solve.hierarchical`, Hanrahan et al. 1991) is the default.
 """
 
 from __future__ import annotations
 
 from .dense import solve_dense
+from .hierarchical import solve_hierarchical
 
-SOLVE_METHODS = {"dense": solve_dense}
-DEFAULT_METHOD = "dense"
+SOLVE_METHODS = {"hierarchical": solve_hierarchical, "dense": solve_dense}
+DEFAULT_METHOD = "hierarchical"
 
 
 def validate_method(method: str, methods: dict, what: str = "method") -> str:

@@ -1,0 +1,24 @@
+"""Refinement oracles for hierarchical radiosity: which links to split, and which end.
+
+``REFINE_ORACLES`` maps a name to an oracle class; an oracle is called as
+``oracle(links, nodes, radiosity, spread, eps, total_power, can_split)`` and returns
+``(refine, split_receiver)`` boolean arrays over the links (see
+:class:`hradio.refine.hanrahan1991.BFOracle`). Register new ones with :func:`register_oracle`.
+"""
+
+from __future__ import annotations
+
+from .hanrahan1991 import BFOracle
+
+REFINE_ORACLES = {"bf": BFOracle}
+
+
+def register_oracle(name: str, oracle_class) -> None:
+    """Make ``oracle_class`` available as ``hradio.solve(..., oracle=name)``."""
+    REFINE_ORACLES[name] = oracle_class
+
+
+def get_oracle(name: str):
+    if name not in REFINE_ORACLES:
+        raise ValueError(f"unknown refinement oracle {name!r}; choose one of: {', '.join(sorted(REFINE_ORACLES))}")
+    return REFINE_ORACLES[name]()

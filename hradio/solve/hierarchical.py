@@ -1,0 +1,291 @@
+"""Hierarchical radiosity with adaptive refinement (the default solver).
+
+Hanrahan, Salzman & Aupperle (1991), "A rapid hierarchical radiosity algorithm": every patch is
+the root of an element tree (four-way splits, :mod:`hradio.hierarchy`); light is exchanged over
+*links* receiver <- source (:mod:`hradio.links`) placed at the coarsest pair of levels where the
+transfer is accurate enough according to a refinement oracle (:mod:`hradio.refine`). The solver
+alternates (multigridding, Cohen & Wallace 1993 §7.6):
+
+1. **refine** all links with the current radiosity, level-synchronously: one pass evaluates the
+   oracle on every link, splits the chosen ends (whole-array ``ElementTree.split``), and replaces
+   each refined link by four links to the children, evaluated in one batch;
+2. **solve** by Jacobi sweeps of gather + push-pull:
+   gather  H[r] += F_rs B[s] over all links (irradiance [W/m^2] arriving at node r);
+   push    H[child] += H[parent], from the roots down (a node receives what its ancestors gathered);
+   leaves  B[leaf] = E[leaf] + rho[leaf] H[leaf];
+   pull    B[node] = sum_children A_c B_c / A_node, from the leaves up;
+
+until the links no longer change and the sweeps have converged (stopping test of
+:mod:`hradio.solve.state`). Initial links join every pair of patches that face each other.
+Python loops run over refinement passes, sweeps and tree levels only.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..hierarchy import ElementTree
+from ..links import Links, evaluate_links
+from ..mesh import Elements, make_elements, patches_of
+from ..refine import get_oracle
+from ..scene import Scene
+from .state import SolverState, relative_change
+
+#: Default minimum element area, as a fraction of the total area of all patches.
+MIN_AREA_FRACTION = 1e-5
+#: Relative tolerance of the near-pair form factor quadrature on links. Looser than the dense
+#: solver's: a link's quadrature error is part of the oracle's error bound, so a link whose form
+#: factor is not accurate enough is refined rather than integrated harder.
+LINK_NEAR_RTOL = 1e-3
+#: Default refinement threshold: a link is refined when it may misplace more than this fraction
+#: of the scene's total emitted power.
+DEFAULT_EPS = 2e-5
+
+
+def _concat_elements(a: Elements, b: Elements) -> Elements:
+    import dataclasses
+
+    return Elements(*(np.concatenate([getattr(a, f.name), getattr(b, f.name)]) for f in dataclasses.fields(Elements)))
+
+
+class _Hierarchy:
+    """Tree + per-node geometry + radiosity, grown by refinement."""
+
+    def __init__(self, scene: Scene):
+        self.scene = scene
+        self.patches = patches_of(scene)
+        self.tree = ElementTree.roots(self.patches.n_patches)
+        self.nodes = make_elements(scene, self.patches, self.tree.patch, self.tree.level, self.tree.cell)
+        self.B = self.nodes.emission.copy()
+        self.spread = np.zeros_like(self.B)
+
+    def split(self, nodes: np.ndarray) -> np.ndarray:
+        """Children (k, 4) of ``nodes``, splitting those that are still leaves."""
+        nodes = np.unique(nodes)
+        fresh = nodes[self.tree.first_child[nodes] < 0]
+        if fresh.size:
+            start = self.tree.n_nodes
+            self.tree.split(fresh)
+            t = self.tree
+            new = np.arange(start, t.n_nodes)
+            geo = make_elements(self.scene, self.patches, t.patch[new], t.level[new], t.cell[new])
+            self.nodes = _concat_elements(self.nodes, geo)
+            self.B = np.concatenate([self.B, self.B[t.parent[new]]])
+            self.spread = np.concatenate([self.spread, np.zeros((len(new), 3))])
+        return self.tree.first_child[nodes][:, None] + np.arange(4)[None, :], nodes
+
+    def sweep(self, links: Links) -> np.ndarray:
+        """One Jacobi sweep of gather + push-pull; returns the new B of every node."""
+        t = self.tree
+        n = t.n_nodes
+        H = np.empty((n, 3))
+        for c in range(3):  # colour channels
+            H[:, c] = np.bincount(links.receiver, weights=links.form_factor * self.B[links.source, c], minlength=n)
+        levels = [np.nonzero(t.level == L)[0] for L in range(t.max_level + 1)]
+        for L in range(1, len(levels)):  # push: a node receives what its ancestors gathered
+            idx = levels[L]
+            H[idx] += H[t.parent[idx]]
+        leaf = t.first_child < 0
+        B = np.zeros((n, 3))
+        B[leaf] = self.nodes.emission[leaf] + self.nodes.reflectance[leaf] * H[leaf]
+        lo = np.where(leaf[:, None], B, np.inf)
+        hi = np.where(leaf[:, None], B, -np.inf)
+        A = self.nodes.areas
+        for L in range(len(levels) - 1, 0, -1):  # pull: area-weighted mean of the children
+            idx = levels[L]
+            par = t.parent[idx]
+            for c in range(3):
+                B[:, c] += np.bincount(par, weights=A[idx] * B[idx, c], minlength=n) / np.where(A > 0, A, 1.0) * (~leaf)
+            np.minimum.at(lo, par, lo[idx])
+            np.maximum.at(hi, par, hi[idx])
+        self.spread = hi - lo
+        return B
+
+
+def _initial_links(h: _Hierarchy, visibility, n_rays, scale):
+    from .dense import FacingTest, _pairs
+
+    k = h.patches.n_patches
+    i, j = _pairs(0, k, k)
+    if len(i):
+        keep = FacingTest(h.nodes.vertices, 1e-6 * scale)(i, j)
+        i, j = i[keep], j[keep]
+    rcv = np.concatenate([i, j])
+    src = np.concatenate([j, i])
+    links = evaluate_links(rcv, src, h.nodes.vertices, h.nodes.normals, visibility, n_rays=n_rays, stream_offset=0,
+                           near_rtol=LINK_NEAR_RTOL)
+    return links.select(links.unoccluded > 0)
+
+
+def solve_hierarchical(
+    scene: Scene,
+    *,
+    eps: float = DEFAULT_EPS,
+    min_area: float | None = None,
+    rtol: float = 1e-6,
+    max_iterations: int = 1000,
+    max_refinements: int = 64,
+    n_rays: int = 8,
+    seed: int = 0,
+    oracle: str = "bf",
+    callback=None,
+    progress: bool = False,
+):
+    """Hierarchical radiosity (Hanrahan et al. 1991) with BF refinement and multigridding.
+
+    Parameters
+    ----------
+    scene : Scene
+    eps : float
+        Refinement threshold as a fraction of the scene's total emitted power (default 2e-5):
+        a link whose estimated error of transferred power exceeds ``eps * P`` is refined.
+    min_area : float, optional
+        No element is split below this area (scene units^2); default ``1e-5`` of the total area.
+    rtol : float
+        Stopping test of the sweeps (max relative change of B, default 1e-6).
+    max_iterations : int
+        Jacobi sweeps at most, over the whole solve (default 1000).
+    max_refinements : int
+        Refinement passes at most (default 64; each pass goes one level down).
+    n_rays : int
+        Shadow rays per link (default 8).
+    seed : int
+        Visibility sampler seed: the same seed gives the same links and radiosity bit for bit.
+    oracle : str
+        Name in :data:`hradio.refine.REFINE_ORACLES` (default ``"bf"``).
+    callback : callable, optional
+        ``callback(SolverState)`` after each sweep; return True to stop.
+    progress : bool
+        Progress bars.
+    """
+    from tqdm import tqdm
+
+    from ..solution import Solution
+    from ..visibility import Visibility
+
+    if not eps > 0:
+        raise ValueError(f"eps must be > 0, got {eps!r}")
+    if int(max_iterations) < 1:
+        raise ValueError(f"max_iterations must be >= 1, got {max_iterations!r}")
+    if not rtol > 0:
+        raise ValueError(f"rtol must be > 0, got {rtol!r}")
+    oracle_fn = get_oracle(oracle)
+    seconds = {"initial_links": 0.0, "refine": 0.0, "links": 0.0, "solve": 0.0}
+    t_start = time.perf_counter()
+    h = _Hierarchy(scene)
+    if min_area is None:
+        min_area = MIN_AREA_FRACTION * float(h.nodes.areas.sum())
+    visibility = Visibility(scene, seed=seed)
+    links = _initial_links(h, visibility, n_rays, scene.scale)
+    n_initial = links.n_links
+    streams = 2 * n_initial
+    seconds["initial_links"] = time.perf_counter() - t_start
+    total_power = float((h.nodes.emission * h.nodes.areas[:, None]).sum(axis=0).max())
+    residuals = []
+    iterations = 0
+    status = "max_iterations"
+    passes = 0
+    bar = tqdm(desc="hierarchical", disable=not progress, leave=False, unit="pass")
+
+    def solve_sweeps():
+        nonlocal iterations, status
+        while iterations < max_iterations:  # solver sweeps
+            B = h.sweep(links)
+            res = relative_change(B[h.tree.first_child < 0], h.B[h.tree.first_child < 0])
+            h.B = B
+            iterations += 1
+            residuals.append(res)
+            if callback is not None and callback(SolverState(iterations, B, res)):
+                status = "stopped"
+                return False
+            if res <= rtol:
+                return True
+        status = "max_iterations"
+        return False
+
+    while True:
+        # ---- refinement passes with the current radiosity
+        t0 = time.perf_counter()
+        changed = False
+        while passes < max_refinements:
+            can_split = h.nodes.areas / 4.0 >= min_area * (1 - 1e-9)
+            refine, split_rcv = oracle_fn(links, h.nodes.areas, h.nodes.reflectance, h.B, h.spread, eps=eps,
+                                          total_power=total_power, can_split=can_split)
+            if not refine.any():
+                break
+            changed = True
+            passes += 1
+            sel = links.select(refine)
+            by_rcv = split_rcv[refine]
+            kids_r, nodes_r = h.split(sel.receiver[by_rcv])
+            kids_s, nodes_s = h.split(sel.source[~by_rcv])
+            # children replace a refined link's split end: 4 links each
+            cr = h.tree.first_child[sel.receiver[by_rcv]][:, None] + np.arange(4)
+            rcv_a = cr.ravel()
+            src_a = np.repeat(sel.source[by_rcv], 4)
+            cs = h.tree.first_child[sel.source[~by_rcv]][:, None] + np.arange(4)
+            rcv_b = np.repeat(sel.receiver[~by_rcv], 4)
+            src_b = cs.ravel()
+            t1 = time.perf_counter()
+            new = evaluate_links(np.concatenate([rcv_a, rcv_b]), np.concatenate([src_a, src_b]), h.nodes.vertices,
+                                 h.nodes.normals, visibility, n_rays=n_rays, stream_offset=streams,
+                                 near_rtol=LINK_NEAR_RTOL)
+            streams += 2 * new.n_links
+            seconds["links"] += time.perf_counter() - t1
+            links = Links.concatenate([links.select(~refine), new.select(new.unoccluded > 0)])
+            bar.update(1)
+            bar.set_postfix(nodes=h.tree.n_nodes, links=links.n_links)
+        seconds["refine"] += time.perf_counter() - t0
+        # ---- solve with the current links
+        t0 = time.perf_counter()
+        ok = solve_sweeps()
+        seconds["solve"] += time.perf_counter() - t0
+        if not ok:
+            break
+        if not changed:
+            status = "converged"
+            break
+        if passes >= max_refinements:
+            status = "converged"
+            break
+    bar.close()
+    seconds["refine"] -= seconds["links"]
+    seconds["total"] = time.perf_counter() - t_start
+
+    tree = h.tree
+    leaves = tree.leaves()
+    elements = Elements(*(getattr(h.nodes, f)[leaves] for f in Elements.__dataclass_fields__))
+    radiosity = h.B[leaves]
+    levels = tree.level
+    lmax = tree.max_level
+    stats = {
+        "n_triangles": scene.n_triangles,
+        "n_patches": h.patches.n_patches,
+        "n_elements": len(leaves),
+        "n_nodes": tree.n_nodes,
+        "n_links": links.n_links,
+        "n_initial_links": n_initial,
+        "n_rays": visibility.rays_traced,
+        "refinement_passes": passes,
+        "iterations": iterations,
+        "residuals": residuals,
+        "elements_per_level": np.bincount(levels[leaves], minlength=lmax + 1).tolist(),
+        "links_per_level": np.bincount(levels[links.receiver], minlength=lmax + 1).tolist(),
+        "min_area": min_area,
+        "eps": eps,
+        "seconds": seconds,
+    }
+    message = {
+        "converged": f"converged: links stable after {passes} refinement passes, {iterations} sweeps "
+                     f"(relative change {residuals[-1]:.2e} <= rtol {rtol:g})",
+        "max_iterations": f"not converged after {iterations} sweeps (relative change {residuals[-1]:.2e} > rtol {rtol:g})",
+        "stopped": f"stopped by the callback after {iterations} sweeps",
+    }[status]
+    sol = Solution(scene=scene, patches=h.patches, tree=tree, leaves=leaves, elements=elements, radiosity=radiosity,
+                   stats=stats, status=status, message=message, method="hierarchical",
+                   options={"eps": eps, "min_area": min_area, "rtol": rtol, "max_iterations": max_iterations,
+                            "n_rays": n_rays, "seed": seed, "oracle": oracle})
+    sol._links = links
+    return sol
