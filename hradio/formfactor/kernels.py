@@ -1,0 +1,425 @@
+"""Batched drjit kernels for triangle form factors: point-to-triangle and triangle-to-triangle.
+
+``point_to_triangle`` evaluates the closed form of :mod:`hradio.formfactor.pointpolygon` (Lambert's
+contour integral, Baum, Rushmeier and Winget 1989) for whole arrays of receiver points against
+one source triangle each. The source is clipped to each point's hemisphere without branches: a
+triangle cut by a plane keeps at most four corners (Sutherland-Hodgman); every edge is cut to
+its part above the plane with ``dr.select``, and the single closing edge, which lies in the
+tangent plane, runs from the exit point to the entry point.
+
+``triangle_form_factors`` gives the unoccluded F from receiver triangle i to source triangle i
+for n pairs, F_rs = 1/A_r int_{A_r} F_dA->s dA, the receiver integrated by quadrature:
+
+1. *Classification* (numpy, whole arrays): ``zero`` pairs (the source has nothing above the
+   receiver's plane or the receiver nothing in front of the source's plane; coplanar and
+   back-facing pairs) get F = 0 exactly; ``far`` pairs (the receiver does not cross the source's
+   plane and the gap between the bounding spheres is at least ``far_ratio`` receiver diameters),
+   ``mid`` pairs (the same with at least ``mid_ratio`` diameters) and ``near`` pairs (all
+   others: shared edges and corners, close neighbours, receivers cut by the source's plane).
+2. *Rule kernel*: one drjit kernel over the compressed far pairs (Dunavant's degree-5 rule on the
+   receiver, the closed form at each of its 7 points) and one over the mid pairs (the same rule on
+   the receiver's 4 midpoint children, 28 points). The embedded degree-2 rule gives the error
+   estimate ``|F_5 - F_2|`` for free.
+3. *Near pairs*: the receiver is clipped to the source's front (numpy), then integrated by the
+   adaptive scheme of :mod:`hradio.formfactor.quadrature` with this module's point kernel: every
+   refinement level is one drjit launch over all open sub-triangles of all near pairs.
+4. Scatter back into the (n,) result.
+
+Precision: kernels compute in double precision (``mi.Float64`` of the current variant). The
+contour sum of a small far triangle cancels to about ``size / distance`` of its terms, so float32
+would lose the 1e-5 relative accuracy the dense solver needs. Results are numpy float64.
+Accuracy (measured against the numpy reference in tests/test_formfactor.py): relative error
+below 1e-5 on far and near pairs and below 1e-4 on pairs sharing an edge or a corner.
+
+Constants are Python literals fixed at import (the rule's points and weights, pi), so each kernel
+compiles once per process and variant; drjit reuses it for every array size.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..backend import ensure_variant
+from .polygon import clip_triangles
+from .quadrature import integrate_receiver
+from .rules import DUNAVANT_5, TriangleRule, subdivided
+
+#: Far pairs: gap between bounding spheres >= FAR_RATIO x receiver diameter. The 7-point rule
+#: is then accurate to about 1e-6 relative (worst of random pairs: 8e-7 at 3, 1e-5 at 1.5).
+FAR_RATIO = 3.0
+#: Mid pairs: gap >= MID_RATIO x receiver diameter; the 28-point rule's worst error at 0.75 was
+#: 6e-7 relative on random pairs (3e-5 at 0.5).
+MID_RATIO = 1.0
+#: Receiver rule of mid pairs: Dunavant's degree-5 rule on the 4 midpoint children.
+MID_RULE = subdivided(DUNAVANT_5, 1)
+#: Relative tolerance of the adaptive near-pair quadrature (worst measured error on random
+#: edge-sharing pairs: 5e-5 relative; on other near pairs below 1e-5).
+NEAR_RTOL = 1e-5
+#: Absolute tolerance of the near-pair quadrature (form factors below it are not refined).
+NEAR_ATOL = 1e-12
+#: Heights within this fraction of the pair's size count as "on the plane".
+PLANE_TOLERANCE = 1e-10
+#: Class codes of :func:`classify_pairs`.
+ZERO, FAR, MID, NEAR = 0, 1, 2, 3
+#: Flag added to a class code when the receiver crosses the source's plane.
+CUT = 4
+
+
+def _types():
+    import mitsuba as mi
+
+    ensure_variant()
+    return mi.Float64, mi.Vector3d
+
+
+#: Byte alignment of the numpy buffers handed to drjit. drjit aliases numpy memory and writes
+#: the pointer's alignment into the kernel's IR: unaligned buffers would make every call a new
+#: kernel (a fresh LLVM compile, 0.2-1 s), so inputs are copied to 128-byte aligned buffers.
+_ALIGN = 128
+
+
+def _aligned(a: np.ndarray, dtype=np.float64) -> np.ndarray:
+    """Contiguous copy of ``a`` whose data pointer is ``_ALIGN``-byte aligned."""
+    a = np.asarray(a, dtype=dtype)
+    size = a.dtype.itemsize
+    buf = np.empty(a.size + _ALIGN // size, dtype=dtype)
+    start = (-buf.ctypes.data % _ALIGN) // size
+    out = buf[start : start + a.size].reshape(a.shape)
+    out[...] = a
+    return out
+
+
+def _index(idx: np.ndarray):
+    """int numpy indices -> mi.UInt32 (aligned copy)."""
+    import mitsuba as mi
+
+    _types()
+    return mi.UInt32(_aligned(idx, np.uint32))
+
+
+def _vec(a: np.ndarray):
+    """(..., 3) numpy -> mi.Vector3d over the leading axes (flattened), aligned copies."""
+    import mitsuba as mi
+
+    _, vec = _types()
+    a = np.asarray(a, dtype=np.float64).reshape(-1, 3)
+    return vec(*(mi.Float64(_aligned(a[:, k])) for k in range(3)))
+
+
+def _edge_term(a, b, n):
+    """``n . (b x a) / |b x a| * angle(a, b)`` (0 for a degenerate edge)."""
+    import drjit as dr
+
+    c = dr.cross(b, a)
+    s = dr.norm(c)
+    ratio = dr.select(s > 0, dr.atan2(s, dr.dot(a, b)) / s, 0)
+    return dr.dot(n, c) * ratio
+
+
+def point_to_triangle_dr(x, n, v0, v1, v2, n_s):
+    """drjit closed form: F from points ``x`` (normals ``n``) to triangles ``v0 v1 v2``.
+
+    All arguments are ``mi.Vector3d`` arrays of equal width (or width 1); ``n_s`` is the
+    triangle's front normal (any length). Returns ``mi.Float64`` in [0, 1].
+    """
+    import drjit as dr
+
+    Float = type(x.x)
+    vec = type(x)
+    r = [v0 - x, v1 - x, v2 - x]
+    d = [dr.dot(n, ri) for ri in r]  # height of each corner above the tangent plane
+    inside = [di > 0 for di in d]
+    total = Float(0)
+    exit_point, entry_point = vec(0), vec(0)
+    crosses = dr.zeros(type(inside[0]), 1)
+    for i in range(3):  # the three edges (trace-time loop: no Python loop over data)
+        j = (i + 1) % 3
+        cuts = inside[i] ^ inside[j]
+        t = dr.select(cuts, d[i] / (d[i] - d[j]), 0)
+        cut = dr.fma(r[j] - r[i], t, r[i])  # where edge ij pierces the tangent plane
+        a = dr.select(inside[i], r[i], cut)
+        b = dr.select(inside[j], r[j], cut)
+        total += dr.select(inside[i] | inside[j], _edge_term(a, b, n), 0)
+        exit_point = dr.select(inside[i] & ~inside[j], cut, exit_point)
+        entry_point = dr.select(~inside[i] & inside[j], cut, entry_point)
+        crosses |= cuts
+    # Closing edge of the clipped polygon, in the tangent plane, exit -> entry.
+    total += dr.select(crosses, _edge_term(exit_point, entry_point, n), 0)
+    front = dr.dot(n_s, x - v0) > 0  # the source's front must face the point
+    return dr.select(front, dr.clip(total * (0.5 / dr.pi), 0, 1), 0)
+
+
+def point_to_triangle(points, normals, triangles) -> np.ndarray:
+    """Form factor from differential areas to triangles, one triangle per point (drjit kernel).
+
+    Parameters
+    ----------
+    points, normals : (n, 3) array
+        Receiver points and their normals (normalised here).
+    triangles : (n, 3, 3) array
+        Source triangles; the front is the counter-clockwise winding normal.
+
+    Returns
+    -------
+    (n,) float64 in [0, 1], clipped to each point's hemisphere; 0 behind the triangle.
+    """
+    import drjit as dr
+
+    tri = np.asarray(triangles, dtype=np.float64).reshape(-1, 3, 3)
+    x, n = _vec(points), dr.normalize(_vec(normals))
+    v0, v1, v2 = (_vec(tri[:, k]) for k in range(3))
+    f = point_to_triangle_dr(x, n, v0, v1, v2, dr.cross(v1 - v0, v2 - v0))
+    dr.eval(f)
+    return np.array(f.numpy(), dtype=np.float64)
+
+
+def _rule_kernel(r0, r1, r2, s0, s1, s2, rule: TriangleRule):
+    """Receiver-rule integral of the closed form; returns (F, F_low) as drjit arrays."""
+    import drjit as dr
+
+    n_r = dr.normalize(dr.cross(r1 - r0, r2 - r0))
+    n_s = dr.cross(s1 - s0, s2 - s0)
+    high = dr.zeros(type(r0.x), 1)
+    low = dr.zeros(type(r0.x), 1)
+    low_weights = rule.low_weights if rule.low_weights is not None else rule.weights
+    for (b0, b1, b2), w, w_low in zip(rule.barycentric, rule.weights, low_weights):
+        x = r0 * float(b0) + r1 * float(b1) + r2 * float(b2)
+        f = point_to_triangle_dr(x, n_r, s0, s1, s2, n_s)
+        high += float(w) * f
+        if w_low != 0.0:
+            low += float(w_low) * f
+    return high, low
+
+
+@dataclasses.dataclass(frozen=True)
+class PairClasses:
+    """Indices (int64 arrays) of the pair classes of :func:`classify_pairs`.
+
+    ``cut`` lists the far and mid pairs whose receiver crosses the source's plane (their
+    receiver is clipped before the rule is applied); they also appear in ``far`` or ``mid``.
+    """
+
+    zero: np.ndarray
+    far: np.ndarray
+    mid: np.ndarray
+    near: np.ndarray
+    cut: np.ndarray
+
+
+def _max3(a, b, c):
+    import drjit as dr
+
+    return dr.maximum(dr.maximum(a, b), c)
+
+
+def _classify_dr(r, s, far_ratio, mid_ratio):
+    """Class code per pair (ZERO, FAR, MID, NEAR, plus CUT) from corner lists of Vector3d."""
+    import drjit as dr
+
+    n_r = dr.cross(r[1] - r[0], r[2] - r[0])
+    n_s = dr.cross(s[1] - s[0], s[2] - s[0])
+    len_r, len_s = dr.norm(n_r), dr.norm(n_s)
+    n_r = dr.select(len_r > 0, n_r / len_r, 0)
+    n_s = dr.select(len_s > 0, n_s / len_s, 0)
+    c_r, c_s = (r[0] + r[1] + r[2]) / 3, (s[0] + s[1] + s[2]) / 3
+    rad_r = dr.sqrt(_max3(*(dr.squared_norm(v - c_r) for v in r)))
+    rad_s = dr.sqrt(_max3(*(dr.squared_norm(v - c_s) for v in s)))
+    tol = PLANE_TOLERANCE * dr.maximum(rad_r, rad_s)
+    h_s = [dr.dot(v - r[0], n_r) for v in s]  # source corners above the receiver's plane
+    h_r = [dr.dot(v - s[0], n_s) for v in r]  # receiver corners in front of the source's plane
+    zero = (_max3(*h_s) <= tol) | (_max3(*h_r) <= tol) | (len_r == 0) | (len_s == 0)
+    cut = -_max3(*(-h for h in h_r)) < -tol  # some receiver corner behind the source's plane
+    gap = dr.norm(c_r - c_s) - rad_r - rad_s
+    UInt32 = dr.uint32_array_t(type(len_r))
+    code = dr.full(UInt32, NEAR, dr.width(gap))
+    code = dr.select(gap >= mid_ratio * 2 * rad_r, MID, code)
+    code = dr.select(gap >= far_ratio * 2 * rad_r, FAR, code)
+    code = dr.select(cut, code | CUT, code)
+    return dr.select(zero, ZERO, code)
+
+
+def _pair_corners(rv: np.ndarray, sv: np.ndarray):
+    """The six corner arrays (receiver 0-2, source 0-2) of all pairs as mi.Vector3d."""
+    return [_vec(v[:, k]) for v in (rv, sv) for k in range(3)]
+
+
+def _classes_of(corners, far_ratio: float, mid_ratio: float) -> PairClasses:
+    import drjit as dr
+    import mitsuba as mi
+
+    code = _classify_dr(
+        corners[:3],
+        corners[3:],
+        dr.opaque(mi.Float64, far_ratio),
+        dr.opaque(mi.Float64, mid_ratio),
+    )
+    dr.eval(code)
+    code = code.numpy()
+    kind = code & ~np.uint32(CUT)
+    cut = ((code & CUT) != 0) & ((kind == FAR) | (kind == MID))
+    return PairClasses(*(np.nonzero(m)[0] for m in (kind == ZERO, kind == FAR, kind == MID, kind == NEAR, cut)))
+
+
+def classify_pairs(
+    receivers: np.ndarray,
+    sources: np.ndarray,
+    *,
+    far_ratio: float = FAR_RATIO,
+    mid_ratio: float = MID_RATIO,
+) -> PairClasses:
+    """Split pairs into zero / far / mid / near (see the module docstring); one drjit kernel."""
+    rv = _as_triangles(receivers, "receivers")
+    sv = _as_triangles(sources, "sources")
+    return _classes_of(_pair_corners(rv, sv), far_ratio, mid_ratio)
+
+
+def _as_triangles(a, name: str) -> np.ndarray:
+    arr = np.asarray(a, dtype=np.float64)
+    if arr.ndim != 3 or arr.shape[1:] != (3, 3):
+        raise ValueError(
+            f"{name} must be an (n, 3, 3) array of triangle corners (pair, corner, xyz); got "
+            f"shape {arr.shape}."
+        )
+    if not np.all(np.isfinite(arr)):
+        bad = np.nonzero(~np.all(np.isfinite(arr), axis=(1, 2)))[0][:10].tolist()
+        raise ValueError(f"{name} has non-finite corners in triangle(s) {bad}.")
+    return arr
+
+
+def _rule_average(receiver_corners, source_corners, rule: TriangleRule):
+    """Rule average of F_dA->s over receiver triangles: (high, low) numpy float64 arrays."""
+    import drjit as dr
+
+    high, low = _rule_kernel(*receiver_corners, *source_corners, rule)
+    dr.eval(high, low)
+    return high.numpy(), low.numpy()
+
+
+def _unit_normals(tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit winding normals (m, 3) and twice the areas (m,) of triangles (m, 3, 3)."""
+    v = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    length = np.linalg.norm(v, axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(length[:, None] > 0, v / length[:, None], 0.0), length
+
+
+def _front_pieces(rv: np.ndarray, sv: np.ndarray):
+    """Receivers clipped to the front of their source's plane: pieces, owner, area weights."""
+    n_r, twice_area = _unit_normals(rv)
+    n_s, _ = _unit_normals(sv)
+    pieces, owner = clip_triangles(rv, sv[:, 0], n_s)
+    e1, e2 = pieces[:, 1] - pieces[:, 0], pieces[:, 2] - pieces[:, 0]
+    weights = np.einsum("pk,pk->p", np.cross(e1, e2), n_r[owner]) / twice_area[owner]
+    return pieces, owner, weights
+
+
+def triangle_form_factors_with_error(
+    receiver_vertices,
+    source_vertices,
+    *,
+    rule: TriangleRule = DUNAVANT_5,
+    far_ratio: float = FAR_RATIO,
+    mid_ratio: float = MID_RATIO,
+    near_rtol: float = NEAR_RTOL,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Unoccluded form factors of n triangle pairs and an error estimate for each.
+
+    Parameters
+    ----------
+    receiver_vertices, source_vertices : (n, 3, 3) array (numpy, or anything numpy converts,
+        such as a drjit tensor)
+        Triangle i of each array is pair i; the front of each triangle is its counter-clockwise
+        winding normal.
+    rule : TriangleRule, default DUNAVANT_5
+        Receiver rule of far pairs; mid pairs use it on the 4 midpoint children. Its embedded
+        low rule (the rule itself if it has none) gives the error estimate.
+    far_ratio : float, default FAR_RATIO (3.0)
+        Far pairs (7-point rule) have a bounding-sphere gap of at least ``far_ratio`` receiver
+        diameters.
+    mid_ratio : float, default MID_RATIO (1.0)
+        Mid pairs (28-point rule) have a gap of at least ``mid_ratio`` receiver diameters.
+    near_rtol : float, default NEAR_RTOL (1e-5)
+        Relative tolerance of the adaptive quadrature of near pairs.
+
+    Returns
+    -------
+    F : (n,) float64
+        F from receiver i to source i, in [0, 1], dimensionless.
+    error : (n,) float64
+        ``|F_high - F_low|``: for far and mid pairs the difference between the rule and its
+        embedded low-order rule, for near pairs the sum of the accepted refinement changes; both
+        are conservative estimates of the error of F. 0 for pairs with F = 0 by classification.
+    """
+    import drjit as dr
+
+    rv = _as_triangles(receiver_vertices, "receiver_vertices")
+    sv = _as_triangles(source_vertices, "source_vertices")
+    if rv.shape != sv.shape:
+        raise ValueError(
+            f"receiver_vertices {rv.shape} and source_vertices {sv.shape} must have the same "
+            "shape: one source triangle per receiver triangle."
+        )
+    n = rv.shape[0]
+    f, err = np.zeros(n), np.zeros(n)
+    corners = _pair_corners(rv, sv)
+    classes = _classes_of(corners, far_ratio, mid_ratio)
+    is_cut = np.zeros(n, bool)
+    is_cut[classes.cut] = True
+
+    mid_rule = MID_RULE if rule is DUNAVANT_5 else subdivided(rule, 1)
+    for members, class_rule in ((classes.far, rule), (classes.mid, mid_rule)):
+        # Receivers in front of the source's plane: the rule on the whole receiver.
+        idx = members[~is_cut[members]]
+        if idx.size:
+            index = _index(idx)
+            picked = [dr.gather(type(c), c, index) for c in corners]
+            high, low = _rule_average(picked[:3], picked[3:], class_rule)
+            f[idx], err[idx] = high, np.abs(high - low)
+        # Receivers cut by the source's plane: the rule on the (one or two) pieces in front.
+        idx = members[is_cut[members]]
+        if idx.size:
+            pieces, owner, weights = _front_pieces(rv[idx], sv[idx])
+            source = sv[idx][owner]
+            high, low = _rule_average(
+                [_vec(pieces[:, k]) for k in range(3)],
+                [_vec(source[:, k]) for k in range(3)],
+                class_rule,
+            )
+            f[idx] = np.bincount(owner, weights * high, minlength=idx.size)
+            err[idx] = np.bincount(owner, np.abs(weights * (high - low)), minlength=idx.size)
+
+    if classes.near.size:
+        f_near, err_near = _near_pairs(rv[classes.near], sv[classes.near], rule, near_rtol)
+        f[classes.near] = f_near
+        err[classes.near] = err_near
+    return np.clip(f, 0.0, 1.0), err
+
+
+def triangle_form_factors(receiver_vertices, source_vertices, **options) -> np.ndarray:
+    """Unoccluded F (n,) float64 from receiver triangle i to source triangle i.
+
+    Same arguments as :func:`triangle_form_factors_with_error`, which also returns the error.
+    """
+    return triangle_form_factors_with_error(receiver_vertices, source_vertices, **options)[0]
+
+
+def _near_pairs(rv, sv, rule: TriangleRule, rtol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Adaptive receiver quadrature of near pairs, every level one drjit launch."""
+    import drjit as dr
+
+    # Only the part of the receiver in front of the source's plane sees it (F_dA->s = 0 behind);
+    # clipping there keeps the kink of the integrand out of the quadrature.
+    pieces, owner, weights = _front_pieces(rv, sv)
+    sources = [_vec(sv[:, k]) for k in range(3)]
+
+    def average(pair, triangles):
+        index = _index(pair)
+        source = [dr.gather(type(c), c, index) for c in sources]
+        return _rule_average([_vec(triangles[:, k]) for k in range(3)], source, rule)[0]
+
+    f, err = integrate_receiver(
+        pieces, owner, weights, average, rv.shape[0], rtol=rtol, atol=NEAR_ATOL
+    )
+    return np.clip(f, 0.0, 1.0), err
