@@ -13,6 +13,7 @@ import importlib.util
 import numpy as np
 import pytest
 
+from hradio.formfactor.polygon import clip_polygon, newell_normal
 from hradio.formfactor import (
     FORM_FACTOR_METHODS,
     classify_pairs,
@@ -315,6 +316,32 @@ def test_triangle_kernel_edge_cases():
     f_r = triangle_form_factors(receiver_sliver[None], above_facing[None])[0]
     assert f_r == pytest.approx(form_factor(receiver_sliver, above_facing), rel=1e-5)
     assert 0 < f_r < 1
+
+
+@pytest.mark.parametrize("tilt_z, height, kind", [(-0.05, 60.0, "far"), (-0.2, 16.0, "mid")])
+def test_far_receiver_cut_by_the_source_plane(tilt_z, height, kind):
+    # A source high above a receiver, tilted so that its plane cuts the receiver: only the
+    # receiver's part in front of the source sees it (the kernel clips the receiver before its
+    # far/mid rule). References: the adaptive numpy quadrature, and the clipped receiver polygon.
+    receiver = np.array([(-3, -3, 0), (3, -3, 0), (0, 3, 0)], float)
+    tilt = np.array([1.0, 0.0, tilt_z]) / np.hypot(1.0, tilt_z)  # source normal
+    centre = np.array([-tilt_z * height, 0.0, height])  # its plane passes near x = 0 at z = 0
+    u = np.cross(tilt, [0, 1.0, 0])
+    v = np.cross(tilt, u)
+    source = centre + 2.0 * np.array([u, v, -u - v])
+    if np.cross(source[1] - source[0], source[2] - source[0]) @ tilt < 0:
+        source = source[[0, 2, 1]]
+    heights = (receiver - centre) @ tilt
+    assert heights.min() < 0 < heights.max()  # the source's plane cuts the receiver
+    classes = classify_pairs(receiver[None], source[None])
+    assert classes.cut.tolist() == [0] and getattr(classes, kind).tolist() == [0]
+    f = triangle_form_factors(receiver[None], source[None])[0]
+    assert f > 1e-6
+    assert f == pytest.approx(form_factor(receiver, source), rel=1e-5)
+    front = clip_polygon(receiver, source[0], tilt)
+    share = np.linalg.norm(newell_normal(front)) / triangle_area(receiver)
+    assert 0.05 < share < 0.95
+    assert f == pytest.approx(share * form_factor(front, source), rel=1e-5)
 
 
 def test_triangle_kernels_compile_once():

@@ -10,26 +10,38 @@ tangent plane, runs from the exit point to the entry point.
 ``triangle_form_factors`` gives the unoccluded F from receiver triangle i to source triangle i
 for n pairs, F_rs = 1/A_r int_{A_r} F_dA->s dA, the receiver integrated by quadrature:
 
-1. *Classification* (numpy, whole arrays): ``zero`` pairs (the source has nothing above the
-   receiver's plane or the receiver nothing in front of the source's plane; coplanar and
-   back-facing pairs) get F = 0 exactly; ``far`` pairs (the receiver does not cross the source's
-   plane and the gap between the bounding spheres is at least ``far_ratio`` receiver diameters),
-   ``mid`` pairs (the same with at least ``mid_ratio`` diameters) and ``near`` pairs (all
-   others: shared edges and corners, close neighbours, receivers cut by the source's plane).
-2. *Rule kernel*: one drjit kernel over the compressed far pairs (Dunavant's degree-5 rule on the
-   receiver, the closed form at each of its 7 points) and one over the mid pairs (the same rule on
-   the receiver's 4 midpoint children, 28 points). The embedded degree-2 rule gives the error
-   estimate ``|F_5 - F_2|`` for free.
+1. *Classification* (one drjit kernel, then ``np.nonzero`` per class): ``zero`` pairs (the
+   source has nothing above the receiver's plane or the receiver nothing in front of the
+   source's plane: coplanar, identical and back-facing pairs) get F = 0 exactly; ``far`` pairs
+   (the gap between the bounding spheres is at least ``far_ratio`` receiver diameters), ``mid``
+   pairs (at least ``mid_ratio`` diameters) and ``near`` pairs (all others: shared edges and
+   corners, close neighbours).
+2. *Rule kernel*: one drjit kernel over the gathered far pairs (Dunavant's degree-5 rule on the
+   receiver, the closed form at each of its 7 points) and one over the mid pairs (the same rule
+   on the receiver's 4 midpoint children, 28 points). The embedded degree-2 rule gives the error
+   estimate ``|F_5 - F_2|`` for free. A far or mid receiver that crosses the source's plane is
+   first clipped to the source's front (F_dA->s is 0 behind it, a kink the rule would not see)
+   and the rule runs on its one or two pieces.
 3. *Near pairs*: the receiver is clipped to the source's front (numpy), then integrated by the
-   adaptive scheme of :mod:`hradio.formfactor.quadrature` with this module's point kernel: every
+   adaptive scheme of :mod:`hradio.formfactor.quadrature` with the rule kernel: every
    refinement level is one drjit launch over all open sub-triangles of all near pairs.
 4. Scatter back into the (n,) result.
 
 Precision: kernels compute in double precision (``mi.Float64`` of the current variant). The
 contour sum of a small far triangle cancels to about ``size / distance`` of its terms, so float32
 would lose the 1e-5 relative accuracy the dense solver needs. Results are numpy float64.
-Accuracy (measured against the numpy reference in tests/test_formfactor.py): relative error
-below 1e-5 on far and near pairs and below 1e-4 on pairs sharing an edge or a corner.
+
+Accuracy, measured against the adaptive numpy reference (rtol 1e-9) on seeded random pairs
+(tests/test_formfactor.py checks the targets): far and mid pairs below 1e-6 relative; near
+pairs that do not touch below 4e-6; pairs sharing a corner below 3e-6, pairs sharing an edge below
+5e-5 (the dense solver's targets are 1e-5 and 1e-4). Triangles that pierce each other are
+singular along their intersection segment and behave like edge-sharing pairs (below 3e-5).
+Closure of a 1 x 2 x 3 box meshed into 192 to 1728 triangles: |sum_j F_ij - 1| < 2e-7.
+
+Throughput on 2 CPU cores (llvm_ad_rgb, warm kernels, whole call including classification):
+far pairs 3-6 million per second, mid pairs 1-4 million, near pairs 40-110 thousand in meshes
+(most do not touch) and 2-3 thousand for pairs sharing an edge (about 540 sub-triangles each).
+A full 1728-triangle box (3.0 million pairs) takes 1.8 s.
 
 Constants are Python literals fixed at import (the rule's points and weights, pi), so each kernel
 compiles once per process and variant; drjit reuses it for every array size.

@@ -101,8 +101,14 @@ CHILDREN = np.array(
 
 
 def children(vertices: np.ndarray) -> np.ndarray:
-    """Midpoint children ``(..., 4, 3, 3)`` of triangles ``(..., 3, 3)``."""
-    return np.einsum("cji,...ik->...cjk", CHILDREN, vertices)
+    """Midpoint children ``(..., 4, 3, 3)`` of triangles ``(..., 3, 3)``, ordered as :data:`CHILDREN`."""
+    v0, v1, v2 = vertices[..., 0, :], vertices[..., 1, :], vertices[..., 2, :]
+    m01, m12, m20 = 0.5 * (v0 + v1), 0.5 * (v1 + v2), 0.5 * (v2 + v0)
+    out = np.empty(vertices.shape[:-2] + (4, 3, 3))
+    for c, corners in enumerate(((v0, m01, m20), (m01, v1, m12), (m20, m12, v2), (m01, m12, m20))):
+        for j, corner in enumerate(corners):
+            out[..., c, j, :] = corner
+    return out
 
 
 def subdivided(rule: TriangleRule, levels: int = 1) -> TriangleRule:
