@@ -14,6 +14,8 @@ import numpy as np
 import pytest
 
 from hradio.formfactor.polygon import clip_polygon, newell_normal
+from hradio.formfactor.quadrature import analytic_form_factor
+from hradio.formfactor.rules import DUNAVANT_5, duffy_gauss_legendre, subdivided
 from hradio.formfactor import (
     FORM_FACTOR_METHODS,
     classify_pairs,
@@ -104,6 +106,35 @@ def random_facing_pairs(rng, n, separation):
     flip = np.einsum("ij,ij->i", np.cross(s[:, 1] - s[:, 0], s[:, 2] - s[:, 0]), d) > 0
     s[flip] = s[flip][:, [0, 2, 1]]
     return r, s
+
+
+# ---------------------------------------------------------------- quadrature rules
+@pytest.mark.parametrize(
+    "rule, degree",
+    [(DUNAVANT_5, 5), (duffy_gauss_legendre(3), 4), (duffy_gauss_legendre(5), 8), (subdivided(DUNAVANT_5, 2), 5)],
+)
+def test_triangle_rules_integrate_monomials_exactly(rule, degree):
+    # Over the triangle (0,0), (1,0), (0,1): int x^a y^b = a! b! / (a + b + 2)! (area 1/2).
+    from math import factorial
+
+    corners = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], float)
+    points = rule.points(corners)
+    for a in range(degree + 1):
+        for b in range(degree + 1 - a):
+            exact = factorial(a) * factorial(b) / factorial(a + b + 2)
+            approx = 0.5 * np.sum(rule.weights * points[:, 0] ** a * points[:, 1] ** b)
+            assert approx == pytest.approx(exact, rel=1e-12, abs=1e-15), (a, b)
+    if rule is DUNAVANT_5:  # the embedded rule is exact to degree 2 only
+        low = lambda a, b: 0.5 * np.sum(rule.low_weights * points[:, 0] ** a * points[:, 1] ** b)
+        assert low(2, 0) == pytest.approx(1 / 12, rel=1e-12)
+        assert low(1, 1) == pytest.approx(1 / 24, rel=1e-12)
+        assert low(3, 0) != pytest.approx(1 / 20, rel=1e-6)
+
+
+def test_reference_quadrature_rule_independence():
+    # The adaptive reference converges to the same value with a different receiver rule.
+    f = analytic_form_factor(FLOOR, WALL_Y0, rule=duffy_gauss_legendre(4))[0]
+    assert f == pytest.approx(PERPENDICULAR_SQUARES, rel=1e-6)  # Howell C-14
 
 
 # ---------------------------------------------------------------- closed form, point to polygon
@@ -387,6 +418,13 @@ def test_unknown_method_lists_the_valid_ones():
         assert repr(name) in message
     assert validate_method("monte_carlo") == "monte_carlo"
     assert set(FORM_FACTOR_METHODS) == {"analytic", "monte_carlo"}
+
+
+def test_sampled_methods_reject_non_convex_polygons():
+    ell = np.array([(0, 0, 1), (0, 2, 1), (1, 2, 1), (1, 1, 1), (2, 1, 1), (2, 0, 1)], float)  # faces -z
+    assert form_factor(FLOOR, ell) > 0  # the analytic method takes it (signed fan)
+    with pytest.raises(ValueError, match="source polygon is not convex.*split it into convex pieces"):
+        form_factor(FLOOR, ell, method="monte_carlo")
 
 
 def test_bad_triangle_arrays_raise():

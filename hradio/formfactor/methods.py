@@ -31,20 +31,25 @@ from .quadrature import REFERENCE_RTOL, analytic_form_factor
 DEFAULT_SAMPLES = 1 << 16
 
 
+def _require_convex(polygon: np.ndarray, name: str, what: str) -> None:
+    normal = newell_normal(polygon)
+    if not is_convex(polygon, normal / np.linalg.norm(normal)):
+        raise ValueError(
+            f"{name} polygon is not convex, which {what} cannot sample; split it into convex "
+            "pieces (or use method='analytic' without a scene)."
+        )
+
+
 def _analytic(receiver, source, *, visibility, samples, seed, rtol):
     if visibility is None:
         return analytic_form_factor(receiver, source, rtol=rtol)
+    _require_convex(source, "source", "method='analytic' with a scene")
     return occluded_form_factor(receiver, source, visibility, samples=samples, seed=seed)
 
 
 def _monte_carlo(receiver, source, *, visibility, samples, seed, rtol):
-    for name, polygon in (("receiver", receiver), ("source", source)):
-        normal = newell_normal(polygon)
-        if not is_convex(polygon, normal / np.linalg.norm(normal)):
-            raise ValueError(
-                f"{name} polygon is not convex, which method='monte_carlo' cannot sample; "
-                "split it into convex pieces or use method='analytic'."
-            )
+    _require_convex(receiver, "receiver", "method='monte_carlo'")
+    _require_convex(source, "source", "method='monte_carlo'")
     return monte_carlo_form_factor(
         receiver, source, samples=samples, seed=seed, visibility=visibility
     )
