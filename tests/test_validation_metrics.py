@@ -89,6 +89,17 @@ def test_element_metrics_hand_made_case():
     assert m.max == pytest.approx(0.5)
 
 
+def test_element_metrics_floor_for_black_elements():
+    # A black reference element (area 1) beside a lit one (area 9, Y = 10): the area-weighted
+    # mean reference luminance is 9, the floor 1 % of it = 0.09. hradio's 0.009 on the black
+    # element counts as 0.009 / 0.09 = 0.1, the exact lit element as 0: mean (1 * 0.1) / 10.
+    reference = np.array([0.0, 10.0])
+    radiosity = np.array([0.009, 10.0])
+    m = metrics.element_metrics(radiosity, reference, np.array([1.0, 9.0]))
+    assert m.mean == pytest.approx(0.01)
+    assert m.max == pytest.approx(0.1)
+
+
 def test_area_weighted_mean_per_group():
     values = np.array([1.0, 3.0, 10.0])
     areas = np.array([1.0, 3.0, 2.0])

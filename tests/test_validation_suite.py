@@ -114,3 +114,14 @@ def test_quick_suite_end_to_end(tmp_path, cache):
         for image in record["images"].values():
             assert (output / image).is_file()
     assert done.returncode == (0 if report["passed"] else 1), done.stdout + done.stderr
+
+
+def test_sweep_seconds_to_target_interpolates_in_log_log():
+    from validation.sweep import seconds_to_target
+
+    # Expected: the points (1 s, 4) and (10 s, 0.4) lie on error = 4 / seconds, which reaches
+    # 1.0 at 4 s (a straight line in log-log, the sweep module's stated interpolation).
+    assert seconds_to_target([10.0, 1.0], [0.4, 4.0]) == pytest.approx(4.0, rel=1e-12)
+    # Never below the target: None ("not reached"); already below at the first point: its time.
+    assert seconds_to_target([1.0, 2.0], [3.0, 2.0]) is None
+    assert seconds_to_target([0.5, 2.0], [0.9, 0.1]) == 0.5

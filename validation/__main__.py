@@ -6,7 +6,7 @@
 ``python -m validation references [--suite quick|full] [--case NAME ...]``
     Recompute the cached Mitsuba references of the cases (image, and per-element where the case
     has one) and overwrite the cache entries.
-``python -m validation sweep CASE -o DIR [--max-edge X ...] [--spp N ...]``
+``python -m validation sweep CASE -o DIR [--max-edge X ... | --eps X ...] [--spp N ...]``
     Error against seconds for hradio (mesh resolutions) and Mitsuba (spp): DIR/sweep.png and
     DIR/sweep.json, and the table printed.
 """
@@ -65,6 +65,8 @@ def main(argv=None) -> int:
     sweep.add_argument("--max-edge", type=float, action="append",
                        help="hradio max_edge values (scene units; default: fractions of the "
                             "scene diagonal)")
+    sweep.add_argument("--eps", type=float, action="append",
+                       help="hradio refinement thresholds (hierarchical method)")
     sweep.add_argument("--spp", type=int, action="append", help="Mitsuba spp values")
     sweep.add_argument("--reference-spp", type=int, default=None)
     sweep.add_argument("--method", choices=("dense", "hierarchical"), default=None)
@@ -93,7 +95,7 @@ def main(argv=None) -> int:
     from .sweep import DEFAULT_SPPS, format_table, run_sweep
 
     table = run_sweep(case_registry.CASES[args.case], args.output, max_edges=args.max_edge,
-                      spps=args.spp or DEFAULT_SPPS, reference_spp=args.reference_spp,
+                      eps_values=args.eps, spps=args.spp or DEFAULT_SPPS, reference_spp=args.reference_spp,
                       method=args.method, progress=progress)
     print(format_table(table))
     return 0

@@ -184,7 +184,7 @@ def _cornell(name, *, resolution, spp, max_edge, element_samples, quick):
     )
 
 
-def _modern_hall(name, *, resolution, spp, max_edge, quick):
+def _modern_hall(name, *, resolution, spp, eps, quick):
     return Case(
         name=name,
         scene="../shared/scenes/modern-hall/scene.xml",
@@ -195,7 +195,7 @@ def _modern_hall(name, *, resolution, spp, max_edge, quick):
         resolution=resolution,
         reference_spp=spp,
         non_diffuse="albedo",
-        solve_options={"method": "hierarchical", "max_edge": max_edge},
+        solve_options={"method": "hierarchical", "eps": eps},
         tolerances={
             "delta_e_mean": Tolerance(3.0 if quick else 2.0, (
                 "a large interior lit by small lights: one element per input triangle or coarser "
@@ -218,8 +218,8 @@ CASES = {case.name: case for case in (
              element_samples=4096, quick=False),
     _cornell("cornell-box-quick", resolution=(64, 64), spp=512, max_edge=70.0,
              element_samples=1024, quick=True),
-    _modern_hall("modern-hall", resolution=(320, 180), spp=1024, max_edge=None, quick=False),
-    _modern_hall("modern-hall-quick", resolution=(96, 54), spp=128, max_edge=None, quick=True),
+    _modern_hall("modern-hall", resolution=(320, 180), spp=1024, eps=2e-5, quick=False),
+    _modern_hall("modern-hall-quick", resolution=(96, 54), spp=256, eps=2e-4, quick=True),
 )}
 
 #: Suite name -> case names.

@@ -29,8 +29,9 @@ its docstring:
   ``eps = 1e-2`` on the exposure-normalised images (so eps is 1 % of display white squared).
 - **SMAPE** (symmetric mean absolute percentage error): ``mean(2 |a - b| / (|a| + |b|))``, with
   0/0 counted as 0; range [0, 2].
-- **Element error**: relative luminance error ``|Y(a) - Y(b)| / Y(b)`` per element, summarised as
-  the area-weighted mean and the area-weighted 95th percentile.
+- **Element error**: relative luminance error ``|Y(a) - Y(b)| / max(Y(b), f)`` per element, with
+  f = 1 % of the reference's area-weighted mean luminance, summarised as the area-weighted mean
+  and the area-weighted 95th percentile.
 """
 
 from __future__ import annotations
@@ -47,6 +48,8 @@ WHITE_PERCENTILE = 99.0
 WHITE_LUMINANCE = 0.8
 #: Normalised reference luminance above which a pixel is "saturated" and masked (L* > 100).
 SATURATION = 1.0
+#: Floor of the element error's denominator, as a fraction of the mean reference luminance.
+ELEMENT_FLOOR = 0.01
 #: The eps of relMSE, in units of normalised (display-white = 1) radiance squared.
 RELMSE_EPS = 1e-2
 
@@ -185,14 +188,17 @@ class ElementMetrics:
         return {"mean": self.mean, "p95": self.p95, "max": self.max}
 
 
-def element_metrics(radiosity: np.ndarray, reference: np.ndarray, areas: np.ndarray
-                    ) -> ElementMetrics:
-    """Relative luminance error per element, e_i = |Y(B_i) - Y(B_ref,i)| / Y(B_ref,i).
+def element_metrics(radiosity: np.ndarray, reference: np.ndarray, areas: np.ndarray, *,
+                    floor: float = ELEMENT_FLOOR) -> ElementMetrics:
+    """Relative luminance error per element, e_i = |Y(B_i) - Y(B_ref,i)| / max(Y(B_ref,i), f).
 
     ``radiosity`` and ``reference`` are (n, 3) RGB (or (n,) already luminance); ``areas`` the
-    element areas. Returns the area-weighted mean sum(A_i e_i) / sum(A_i), the area-weighted
-    95th percentile (:func:`weighted_percentile`) and the maximum. Elements whose reference
-    luminance is zero are excluded (their relative error is undefined); if all are, ValueError.
+    element areas. The floor f = ``floor`` x the area-weighted mean reference luminance keeps
+    nearly black elements (hidden under a block, behind a light that touches the ceiling) from
+    dominating with huge relative errors of tiny absolute ones: below 1 % of the scene's mean an
+    element's error counts relative to that 1 %. Returns the area-weighted mean
+    sum(A_i e_i) / sum(A_i), the area-weighted 95th percentile (:func:`weighted_percentile`) and
+    the maximum. ValueError if the reference is black everywhere.
     """
     y = np.asarray(radiosity, dtype=np.float64)
     y_ref = np.asarray(reference, dtype=np.float64)
@@ -202,10 +208,12 @@ def element_metrics(radiosity: np.ndarray, reference: np.ndarray, areas: np.ndar
     if not (y.shape == y_ref.shape == areas.shape):
         raise ValueError(f"element_metrics: shapes differ: {y.shape}, {y_ref.shape}, "
                          f"{areas.shape}.")
-    lit = y_ref > 0
-    if not lit.any():
-        raise ValueError("element_metrics: every reference element is black.")
-    errors = np.abs(y[lit] - y_ref[lit]) / y_ref[lit]
+    level = floor * float(np.sum(areas * y_ref) / np.sum(areas))
+    if not (y_ref.max() > 0 and level >= 0):
+        raise ValueError("element_metrics: the reference is black on every element.")
+    denominator = np.maximum(y_ref, level)
+    lit = denominator > 0
+    errors = np.abs(y[lit] - y_ref[lit]) / denominator[lit]
     w = areas[lit]
     return ElementMetrics(
         mean=float(np.sum(w * errors) / np.sum(w)),

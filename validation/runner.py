@@ -86,11 +86,25 @@ def load_case_scene(case: Case):
 
 
 def solve_options(case: Case, method: str | None = None, **overrides) -> dict:
-    """The case's ``hradio.solve`` keyword arguments, with ``method`` and overrides applied."""
+    """The case's ``hradio.solve`` keyword arguments, with ``method`` and overrides applied.
+
+    When ``method`` overrides the case's own, options the chosen solver does not take (for
+    instance the dense solver's ``max_edge`` under ``hierarchical``) are dropped, so any case runs
+    under either method.
+    """
+    import inspect
+
+    from hradio.solve import SOLVE_METHODS
+
     options = dict(case.solve_options)
+    options.update(overrides)
     if method is not None:
         options["method"] = method
-    options.update(overrides)
+    chosen = options.get("method")
+    solver = SOLVE_METHODS.get(chosen) if chosen else None
+    if solver is not None and method is not None:
+        accepted = inspect.signature(solver).parameters
+        options = {k: v for k, v in options.items() if k == "method" or k in accepted}
     return options
 
 

@@ -1,7 +1,8 @@
 """Error against wall-clock time: hradio over mesh resolutions, Mitsuba over samples per pixel.
 
 For one case, both methods are measured against one high-spp Mitsuba reference of the same
-Scene and sensor (``reference_spp`` samples, its own seed, cached): hradio's mean CIEDE2000 at each
+Scene and sensor (``reference_spp`` samples, by default the larger of 4x the case's and 8x the
+largest swept spp; its own seed; cached): hradio's mean CIEDE2000 at each
 ``max_edge`` (seconds = solve + render), Mitsuba's at each spp (seconds = ``mi.render`` of a fresh
 seed, after a warm-up render so kernel compilation is not counted). The chart ``sweep.png`` plots
 both on log-log axes with the target mean CIEDE2000 of 1.0; ``sweep.json`` holds the table and the
@@ -25,8 +26,10 @@ from .cases import Case
 TARGET_DELTA_E = 1.0
 #: Default hradio max_edge values, as fractions of the scene's bounding-box diagonal.
 DEFAULT_EDGE_FRACTIONS = (1 / 4, 1 / 8, 1 / 16, 1 / 32)
+#: Default refinement thresholds swept for the hierarchical solver (hradio.solve's ``eps``).
+DEFAULT_EPS_VALUES = (1e-3, 3e-4, 1e-4, 3e-5)
 #: Default Mitsuba samples per pixel.
-DEFAULT_SPPS = (1, 4, 16, 64, 256)
+DEFAULT_SPPS = (1, 4, 16, 64, 256, 1024)
 #: Seed base of the reference (the sweep's own renders use other seeds).
 REFERENCE_SEED = 7_777
 
@@ -50,11 +53,16 @@ def seconds_to_target(seconds, errors, target: float = TARGET_DELTA_E):
     return None
 
 
-def run_sweep(case: Case, output_dir, *, max_edges=None, spps=DEFAULT_SPPS,
+def run_sweep(case: Case, output_dir, *, max_edges=None, eps_values=None, spps=DEFAULT_SPPS,
               reference_spp: int | None = None, method: str | None = None,
               progress: bool = True) -> dict:
     """Run the sweep for ``case``; write ``sweep.png`` and ``sweep.json`` into ``output_dir`` and
-    return the table (see the module docstring)."""
+    return the table (see the module docstring).
+
+    hradio's resolution is swept through ``max_edge`` (dense solver; default fractions of the
+    scene diagonal) or, when the case's method (or ``method``) is ``hierarchical``, through the
+    refinement threshold ``eps`` (default :data:`DEFAULT_EPS_VALUES`).
+    """
     import hradio
     import mitsuba as mi
     import drjit as dr
@@ -66,21 +74,28 @@ def run_sweep(case: Case, output_dir, *, max_edges=None, spps=DEFAULT_SPPS,
     output_dir = Path(output_dir)
     output_dir.mkdir(parents=True, exist_ok=True)
     scene = load_case_scene(case)
-    if max_edges is None:
-        max_edges = [scene.scale * f for f in DEFAULT_EDGE_FRACTIONS]
-    reference_spp = reference_spp or 4 * case.reference_spp
+    hierarchical = solve_options(case, method).get("method") == "hierarchical"
+    if hierarchical:
+        setting = "eps"
+        values = list(eps_values or DEFAULT_EPS_VALUES)
+    else:
+        setting = "max_edge"
+        values = list(max_edges or [scene.scale * f for f in DEFAULT_EDGE_FRACTIONS])
+    # The reference must be much quieter than the best sweep point it judges.
+    reference_spp = reference_spp or max(4 * case.reference_spp, 8 * max(spps))
     truth = reference(scene, case.sensor, spp=reference_spp, seed=REFERENCE_SEED,
                       progress=progress)
     mask = emitter_mask(scene, case.sensor)
 
     hradio_rows = []
-    for max_edge in tqdm(max_edges, desc="hradio sweep", disable=not progress):
+    for value in tqdm(values, desc="hradio sweep", disable=not progress):
         clock = time.perf_counter()
-        solution = hradio.solve(scene, **solve_options(case, method, max_edge=float(max_edge)))
+        solution = hradio.solve(scene, **solve_options(case, method, **{setting: float(value)}))
         image = solution.render(case.sensor, mode=case.render_mode, spp=case.render_spp)
         seconds = time.perf_counter() - clock
         error = m.image_metrics(image, truth, emitter_mask=mask).delta_e_mean
-        hradio_rows.append({"max_edge": float(max_edge), "n_elements": int(len(solution.radiosity)),
+        hradio_rows.append({"setting": setting, "value": float(value),
+                            "n_elements": int(len(solution.radiosity)),
                             "seconds": seconds, "delta_e_mean": error})
 
     mi_scene = mitsuba_scene(scene)
@@ -111,7 +126,7 @@ def format_table(table: dict) -> str:
     lines = [f"sweep of {table['case']} (reference {table['reference_spp']} spp)",
              f"{'method':8} {'setting':>16} {'seconds':>10} {'mean dE00':>10}"]
     for r in table["hradio"]:
-        lines.append(f"{'hradio':8} {'max_edge ' + format(r['max_edge'], '.4g'):>16} "
+        lines.append(f"{'hradio':8} {r['setting'] + ' ' + format(r['value'], '.4g'):>16} "
                      f"{r['seconds']:10.3f} {r['delta_e_mean']:10.3f}")
     for r in table["mitsuba"]:
         lines.append(f"{'mitsuba':8} {'spp ' + str(r['spp']):>16} {r['seconds']:10.3f} "
@@ -133,8 +148,9 @@ def _write(output_dir: Path, table: dict) -> None:
     from .report import _atomic_write_text, save_figure
 
     figure, axes = plt.subplots(figsize=(6.0, 4.5))
-    for name, rows, label_key in (("hradio", table["hradio"], "max_edge"),
-                                  ("Mitsuba path", table["mitsuba"], "spp")):
+    setting = table["hradio"][0]["setting"] if table["hradio"] else "max_edge"
+    for name, rows, label_key in ((f"hradio (labels: {setting})", table["hradio"], "value"),
+                                  ("Mitsuba path (labels: spp)", table["mitsuba"], "spp")):
         x = [r["seconds"] for r in rows]
         y = [r["delta_e_mean"] for r in rows]
         axes.loglog(x, y, "o-", label=name)
