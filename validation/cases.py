@@ -222,9 +222,17 @@ CASES = {case.name: case for case in (
     _modern_hall("modern-hall-quick", resolution=(96, 54), spp=256, eps=2e-4, quick=True),
 )}
 
+#: Quick variants left out of the quick suite, with the reason (measured, December 2026).
+NOT_IN_QUICK_SUITE = {
+    "modern-hall-quick": "hradio's hierarchical solver links every facing pair of input patches "
+                         "first (no clustering yet); on the hall's 28,749 triangles it had not "
+                         "finished after 7 minutes on 2 cores, far over the quick suite's 2-3 "
+                         "minute budget. Run it with --case modern-hall-quick.",
+}
+
 #: Suite name -> case names.
 SUITES = {
-    "quick": [n for n in CASES if n.endswith("-quick")],
+    "quick": [n for n in CASES if n.endswith("-quick") and n not in NOT_IN_QUICK_SUITE],
     "full": [n for n in CASES if not n.endswith("-quick")],
 }
 
