@@ -1,0 +1,83 @@
+"""Shared helpers of the benchmark scripts: warmed-up best-of-k timing, seeded random point pairs
+on a scene's triangles, and plain-text tables.
+
+Timing follows the drjit rules in /work/shared/docs/mitsuba-notes.md: the first call of a kernel
+compiles it, so every measurement is preceded by an untimed warm-up call, and ``dr.eval`` is
+asynchronous, so ``dr.sync_thread()`` is called before each clock is read.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import time
+
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+#: The project's Cornell box (millimetres; Cornell's published data).
+CORNELL_BOX = ROOT / "scenes" / "cornell-box.xml"
+#: A real interior of about 31k triangles, read in place (never copied into the repository).
+MODERN_HALL = pathlib.Path("/work/shared/scenes/modern-hall/scene.xml")
+
+
+def sync() -> None:
+    """Wait for every queued drjit kernel (call before reading a clock)."""
+    import drjit as dr
+
+    dr.sync_thread()
+
+
+def best_of(fn, *, repeats: int = 3, warmup: int = 1) -> float:
+    """Best wall-clock seconds of ``repeats`` calls of ``fn()`` after ``warmup`` untimed calls.
+
+    ``fn`` must evaluate its results itself (``dr.eval``); the clock is read after
+    ``dr.sync_thread()`` so asynchronous kernels are counted in full.
+    """
+    for _ in range(warmup):  # compile the kernels
+        fn()
+        sync()
+    times = []
+    for _ in range(repeats):  # timed repetitions
+        sync()
+        t0 = time.perf_counter()
+        fn()
+        sync()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def random_surface_pairs(vertices: np.ndarray, n: int, *, seed: int = 0):
+    """``n`` seeded random point pairs on random triangles of ``vertices`` (k, 3, 3).
+
+    Triangles are drawn uniformly by index, points uniformly by area inside each triangle
+    (u, v -> sqrt-warped barycentrics). Each normal is the triangle's unit normal turned towards
+    the other point (the side that sees it), as :meth:`hradio.visibility.Visibility.visible`
+    expects. Returns float32 (n, 3) arrays ``origins, origin_normals, targets, target_normals``.
+    """
+    rng = np.random.default_rng(seed)
+    k = vertices.shape[0]
+    normals = np.cross(vertices[:, 1] - vertices[:, 0], vertices[:, 2] - vertices[:, 0])
+    normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-300)
+
+    def points(tri):
+        u = rng.random((len(tri), 2))
+        su = np.sqrt(u[:, :1])
+        b0, b1 = 1.0 - su, u[:, 1:] * su
+        v = vertices[tri]
+        return b0 * v[:, 0] + b1 * v[:, 1] + (1.0 - b0 - b1) * v[:, 2]
+
+    i = rng.integers(0, k, n)
+    j = rng.integers(0, k, n)
+    p, q = points(i), points(j)
+    d = q - p
+    n_p = normals[i] * np.sign(np.einsum("ij,ij->i", normals[i], d))[:, None]
+    n_q = normals[j] * np.sign(-np.einsum("ij,ij->i", normals[j], d))[:, None]
+    return tuple(np.ascontiguousarray(a, dtype=np.float32) for a in (p, n_p, q, n_q))
+
+
+def format_table(headers, rows) -> str:
+    """A plain-text table: one header line, a rule, then one line per row (strings as given)."""
+    cells = [list(map(str, headers))] + [[str(c) for c in r] for r in rows]
+    widths = [max(len(r[c]) for r in cells) for c in range(len(headers))]
+    line = lambda r: "  ".join(v.rjust(w) if k else v.ljust(w) for k, (v, w) in enumerate(zip(r, widths)))  # noqa: E731
+    return "\n".join([line(cells[0]), "  ".join("-" * w for w in widths)] + [line(r) for r in cells[1:]])
