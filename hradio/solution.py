@@ -110,8 +110,10 @@ class Solution:
         return self.elements.emission
 
     def power(self) -> dict:
-        """Energy bookkeeping [W per channel]: emitted sum(E A), absorbed sum((1-rho) H A) with
-        H = (B - E) / rho the irradiance, and the rest (escaped through openings)."""
+        """Energy bookkeeping [W per channel]: ``emitted`` sum(E A), ``reflected`` sum((B - E) A),
+        ``absorbed`` sum((1 - rho) H A) with H = (B - E) / rho the irradiance, and ``balance`` =
+        emitted - absorbed, which an exact solution sends out through the scene's openings (zero
+        in a closed scene)."""
         A = self.element_areas[:, None]
         E = self.element_emission
         rho = self.element_reflectance
@@ -121,7 +123,13 @@ class Solution:
         reflected = ((B - E) * A).sum(axis=0)
         absorbed = ((1.0 - rho) * H * A).sum(axis=0)
         return {"emitted": emitted, "reflected": reflected, "absorbed": absorbed,
-                "escaped": emitted - absorbed}
+                "balance": emitted - absorbed}
+
+    def scene_node_vertices(self, nodes) -> np.ndarray:
+        """(k, 3, 3) oriented corners of tree nodes (any level), e.g. the ends of links."""
+        nodes = np.asarray(nodes, dtype=np.int64)
+        t = self.tree
+        return make_elements(self.scene, self.patches, t.patch[nodes], t.level[nodes], t.cell[nodes]).vertices
 
     # ------------------------------------------------------------------ display
     @property

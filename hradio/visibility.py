@@ -11,9 +11,16 @@ the coordinates is needed). The ray's maxt is the distance between the offset po
 (1 - 1e-4).
 
 Pair visibility H_ij (the fraction of the receiver-source transfer that is unoccluded) is
-estimated with ``n_rays`` rays between uniform random points on the two triangles, drawn from
-drjit's PCG32 with a fixed seed and the pair's index as its stream, so results are reproducible
-bit for bit, whatever the batch size.
+estimated with ``n_rays`` rays between uniform random points x on the receiver and y on the
+source, drawn from drjit's PCG32 with a fixed seed and the pair's index as its stream, so results
+are reproducible bit for bit, whatever the batch size. It is the ratio estimator
+
+    H_ij = sum_k K(x_k, y_k) V(x_k, y_k) / sum_k K(x_k, y_k),   K = max(cos_x, 0) max(cos_y, 0) / r^2,
+
+i.e. visibility weighted by the form factor kernel, so that F_ij = F^unoccluded_ij * H_ij. An
+unweighted fraction would count rays from receiver points behind the source's plane (which carry
+no transfer, and which the closed-form F^unoccluded already leaves out) as blocked, and bias H
+low wherever an element straddles another's plane. Pairs whose samples all have K = 0 get H = 1.
 """
 
 from __future__ import annotations
@@ -97,17 +104,16 @@ class Visibility:
         import drjit as dr
         import mitsuba as mi
 
-        origins = np.asarray(origins, dtype=np.float32)
-        n = origins.shape[0]
+        arrays = [np.ascontiguousarray(a, dtype=np.float32).reshape(-1, 3)
+                  for a in (origins, origin_normals, targets, target_normals)]
+        n = arrays[0].shape[0]
         out = np.empty(n, dtype=bool)
         for s in range(0, n, BATCH_RAYS):  # batches of rays, each one drjit kernel
             e = min(n, s + BATCH_RAYS)
-            vis = self.visible_dr(
-                mi.Point3f(np.ascontiguousarray(origins[s:e].T)),
-                mi.Vector3f(np.ascontiguousarray(np.asarray(origin_normals[s:e], np.float32).T)),
-                mi.Point3f(np.ascontiguousarray(np.asarray(targets[s:e], np.float32).T)),
-                mi.Vector3f(np.ascontiguousarray(np.asarray(target_normals[s:e], np.float32).T)),
-            )
+            # flat (zero-copy) uploads; the (n, 3) -> Vector3f gather happens inside the kernel
+            idx = dr.arange(mi.UInt32, e - s)
+            p, n_p, q, n_q = (dr.gather(mi.Vector3f, mi.Float(a[s:e].reshape(-1)), idx) for a in arrays)
+            vis = self.visible_dr(mi.Point3f(p), n_p, mi.Point3f(q), n_q)
             dr.eval(vis)
             out[s:e] = vis.numpy()
         self.rays_traced += n
@@ -147,8 +153,9 @@ class Visibility:
         sub = dr.arange(mi.UInt32, k * n_rays) % n_rays
         rng = mi.PCG32(size=k * n_rays, initstate=mi.UInt64(self.seed) * 0x9E3779B97F4A7C15 + mi.UInt64(sub), initseq=stream)
 
-        def corners(v):
-            return [mi.Point3f(*[dr.gather(mi.Float, mi.Float(np.ascontiguousarray(v[:, c, a])), idx) for a in range(3)]) for c in range(3)]
+        def corners(v):  # flat upload of (k, 3, 3) corners, gathered per ray inside the kernel
+            flat = mi.Float(np.ascontiguousarray(v, dtype=np.float32).reshape(-1))
+            return [dr.gather(mi.Point3f, flat, idx * 3 + c) for c in range(3)]
 
         def sample(c, rng):
             u1 = rng.next_float32()
@@ -164,9 +171,15 @@ class Visibility:
         rc, sc = corners(rv), corners(sv)
         p = sample(rc, rng)
         q = sample(sc, rng)
-        vis = self.visible_dr(p, normal(rc), q, normal(sc))
-        frac = dr.zeros(mi.Float, k)
-        dr.scatter_reduce(dr.ReduceOp.Add, frac, dr.select(vis, 1.0, 0.0), idx)
-        frac = frac / float(n_rays)
+        n_p, n_q = normal(rc), normal(sc)
+        vis = self.visible_dr(p, n_p, q, n_q)
+        d = q - p
+        r2 = dr.squared_norm(d)
+        kernel = dr.maximum(dr.dot(n_p, d), 0.0) * dr.maximum(-dr.dot(n_q, d), 0.0) / dr.maximum(r2 * r2, 1e-30)
+        seen = dr.zeros(mi.Float, k)
+        total = dr.zeros(mi.Float, k)
+        dr.scatter_reduce(dr.ReduceOp.Add, seen, dr.select(vis, kernel, 0.0), idx)
+        dr.scatter_reduce(dr.ReduceOp.Add, total, kernel, idx)
+        frac = dr.select(total > 0, seen / total, 1.0)
         dr.eval(frac)
         return frac

@@ -1,22 +1,33 @@
 """BF refinement (Hanrahan, Salzman & Aupperle 1991, "A rapid hierarchical radiosity algorithm").
 
-A link r <- s transfers the power rho_r B_s F_rs A_r to the receiver [W]. Hanrahan et al. refine a
-link when the transfer is large and the form factor estimate is unreliable; here the oracle bounds
-the *error* of the receiver's reflected power when the link is kept as it is:
+A link r <- s brings the power rho_r F_rs B_s A_r to the receiver [W]. Hanrahan et al. refine a
+link when this transfer is large and its form factor estimate unreliable. Here the oracle
+estimates the error of that power when the link is kept as it is,
 
-    error_rs = rho_r * A_r * ( max_c B_s[c] * (spread_rs + quadrature_error_rs + F_rs * partial_rs)
-                               + F_rs * spread(B_s) )
+    error_rs = rho_r * A_r * ( max_c B_s[c] * (H_rs spread_rs + H_rs quadrature_error_rs + F0_rs u_rs)
+                               + F_rs * spread(B_s) )      [W]
 
-- ``spread_rs``: variation of the point form factor across the receiver (a constant receiver
-  cannot follow it);
-- ``partial_rs`` = 1 when 0 < H_rs < 1: the shadow rays disagree, a shadow boundary crosses the
-  pair (visibility is what marks shadows);
-- ``spread(B_s)``: max - min radiosity over the source's children (a constant source hides it).
+- ``spread_rs``: variation of the unoccluded point form factor F0(x -> s) across the receiver
+  (a constant receiver cannot follow it), weighted by the visible fraction H_rs;
+- ``u_rs``, the uncertainty of the visible fraction: 1 when 0 < H_rs < 1 (the shadow rays
+  disagree: a shadow boundary crosses the pair; visibility is what marks shadows), else
+  1 / (n + 2) for n rays that all agree (Laplace's rule of succession: n unanimous rays do not
+  prove a pair fully visible or fully hidden). This term is Hanrahan's BF criterion itself: a
+  transfer B_s F0_rs A_r that is large compared with eps * P is refined whatever the rays said,
+  so a small light seen past a blocker is not lost because a handful of rays all missed it;
+- ``spread(B_s)``: max - min radiosity over the source's leaves (a constant source hides it);
 
-A link is refined when error_rs > eps * P, P the scene's total emitted power (max over channels):
-eps is a fraction of the total power. The larger element (by area) is split, as the paper argues,
-unless it is at the minimum area; then the other; a link whose two ends are both at the minimum
-area is kept.
+and refines it when error_rs > eps * P, P the scene's total emitted power (max over channels).
+
+Each link's error is bounded, not each element's: an element gathers from many links, and where
+they all err the same way (corners, where the receiver's far end sees every neighbour at a grazing
+angle) its radiosity can be off by much more than eps. That is the price of the method; the
+area-weighted error stays small (tests/test_hierarchical.py measures both on the furnace box).
+A per-element bound (threshold relative to each link's share F0_rs) was tried and refines every
+link between neighbours down to the minimum area, exhausting memory.
+
+The larger element (by area) is split, as the paper argues, unless it is at the minimum area;
+then the other; a link whose two ends are both at the minimum area is kept.
 """
 
 from __future__ import annotations
@@ -29,14 +40,15 @@ class BFOracle:
 
     name = "bf"
 
-    def __call__(self, links, node_area, node_reflectance, radiosity, radiosity_spread, *, eps, total_power,
-                 can_split):
+    def __call__(self, links, node_area, node_reflectance, radiosity, radiosity_spread, *, eps, total_power, can_split, n_rays):
         r, s = links.receiver, links.source
         Bs = radiosity[s].max(axis=1)
         partial = (links.visibility > 0) & (links.visibility < 1)
+        u = np.where(partial, 1.0, 1.0 / (n_rays + 2.0))
         rho = node_reflectance[r].max(axis=1)
+        H = links.visibility
         err = rho * node_area[r] * (
-            Bs * (links.spread + links.quadrature_error + links.form_factor * partial)
+            Bs * (H * (links.spread + links.quadrature_error) + links.unoccluded * u)
             + links.form_factor * radiosity_spread[s].max(axis=1)
         )
         splittable_r = can_split[r]

@@ -114,6 +114,9 @@ def form_factor_matrix(elements, visibility, *, n_rays: int, scale: float, progr
         keep = facing(i, j)
         i, j = i[keep], j[keep]
         counts["pairs_facing"] += len(i)
+        if len(i) == 0:  # a batch with nothing facing (e.g. coplanar rows)
+            bar.update(1)
+            continue
         t0 = time.perf_counter()
         Fij = np.asarray(triangle_form_factors(V[i], V[j]), dtype=np.float64)
         t1 = time.perf_counter()

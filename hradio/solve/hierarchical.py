@@ -212,7 +212,8 @@ def solve_hierarchical(
         while passes < max_refinements:
             can_split = h.nodes.areas / 4.0 >= min_area * (1 - 1e-9)
             refine, split_rcv = oracle_fn(links, h.nodes.areas, h.nodes.reflectance, h.B, h.spread, eps=eps,
-                                          total_power=total_power, can_split=can_split)
+                                          total_power=total_power, can_split=can_split,
+                                          n_rays=n_rays)
             if not refine.any():
                 break
             changed = True

@@ -1,0 +1,149 @@
+"""Hierarchical radiosity (Hanrahan et al. 1991): against the dense oracle, the furnace, energy,
+link coverage, shadow-driven refinement, determinism."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import hradio
+from hradio.formfactor import triangle_form_factors
+
+from builders import SCENES
+
+
+def _match(h, d):
+    """Index of each dense element in the hierarchical solution (same triangle, side, cell)."""
+    key = {(t, s, *c): k for k, (t, s, c) in enumerate(zip(h.element_triangle, h.element_side, h.elements.cell.tolist()))}
+    return np.array([key[(t, s, *c)] for t, s, c in zip(d.element_triangle, d.element_side, d.elements.cell.tolist())])
+
+
+@pytest.mark.parametrize("level", [1, 2])
+def test_uniform_refinement_equals_dense(level):
+    """eps tiny and min_area = the area of level-L elements: every link refines down to leaf
+    pairs at level L, so the hierarchy is the dense solver at that resolution (relative 1e-3,
+    the issue's bound; the two differ only in the links' looser quadrature)."""
+    scene = hradio.load_scene(SCENES / "cube-emitting-floor.xml")
+    h = hradio.solve(scene, method="hierarchical", eps=1e-12, min_area=0.5 / 4**level * 0.999, rtol=1e-10)
+    d = hradio.solve(scene, method="dense", max_edge=2**0.5 / 2**level * 1.0001, rtol=1e-10)
+    assert h.n_elements == d.n_elements == 12 * 4**level
+    assert set(h.stats["elements_per_level"][:level]) == {0}
+    np.testing.assert_allclose(h.radiosity[_match(h, d)], d.radiosity, rtol=1e-3)
+
+
+def test_cube_expected_values_coarse():
+    """No refinement allowed (min_area above every patch): the two-triangles-per-face values of
+    the dense solver, B = 1.0945954 / 0.1780596 / 0.1818363 (scenes/cube-emitting-floor.xml)."""
+    scene = hradio.load_scene(SCENES / "cube-emitting-floor.xml")
+    h = hradio.solve(scene, method="hierarchical", min_area=1.0, rtol=1e-10)
+    names, shape, A, B = h.shape_names, h.element_shape, h.element_areas, h.radiosity[:, 0]
+    mean = {n: float((B[shape == k] * A[shape == k]).sum() / A[shape == k].sum()) for k, n in enumerate(names)}
+    assert mean["floor"] == pytest.approx(1.0945954, abs=2e-5)
+    assert mean["ceiling"] == pytest.approx(0.1780596, abs=2e-5)
+    assert mean["walls"] == pytest.approx(0.1818363, abs=2e-5)
+
+
+def test_cube_refined_face_averages():
+    """Refined, the face averages approach the converged values 1.104364 (floor), 0.171216
+    (ceiling), 0.181105 (sides) (issue: 32 x 32 refinement and a path tracer), within 1%."""
+    scene = hradio.load_scene(SCENES / "cube-emitting-floor.xml")
+    h = hradio.solve(scene, method="hierarchical", eps=2e-5)
+    names, shape, A, B = h.shape_names, h.element_shape, h.element_areas, h.radiosity[:, 0]
+    mean = {n: float((B[shape == k] * A[shape == k]).sum() / A[shape == k].sum()) for k, n in enumerate(names)}
+    assert mean["floor"] == pytest.approx(1.104364, rel=1e-2)
+    assert mean["ceiling"] == pytest.approx(0.171216, rel=1e-2)
+    assert mean["walls"] == pytest.approx(0.181105, rel=1e-2)
+
+
+def test_furnace_error_falls_with_eps():
+    """Furnace box (B = E / (1 - rho) = 2 exactly). BF refinement bounds each link's power error,
+    not each element's, so adaptive solutions are not exact; their area-weighted error must be
+    small (< 5%) and fall as eps falls (measured: 3.3%, 2.8%, 1.8% at 1e-4, 2e-5, 5e-6)."""
+    scene = hradio.load_scene(SCENES / "furnace-box.xml")
+    errors = []
+    for eps in (1e-4, 5e-6):
+        h = hradio.solve(scene, method="hierarchical", eps=eps, rtol=1e-9)
+        e = np.abs(h.radiosity / 2.0 - 1.0).max(axis=1)
+        errors.append(float((e * h.element_areas).sum() / h.element_areas.sum()))
+    assert errors[0] < 0.05 and errors[1] < errors[0]
+
+
+def test_energy_balance_closed_box():
+    """In the closed furnace box nothing escapes: absorbed power sum (1 - rho) H A equals the
+    emitted power sum E A = 6 W. Stated tolerance 1%: the hierarchy's source-side averaging
+    redistributes (measured 0.6% at eps = 2e-5); the dense solver meets 1e-5."""
+    scene = hradio.load_scene(SCENES / "furnace-box.xml")
+    p = hradio.solve(scene, method="hierarchical", rtol=1e-9).power()
+    np.testing.assert_allclose(p["emitted"], 6.0, rtol=1e-6)
+    np.testing.assert_allclose(p["absorbed"], p["emitted"], rtol=1e-2)
+
+
+def test_links_cover_every_interaction_exactly_once():
+    """For every pair of leaves (a, b) that face each other, exactly one link r <- s has r an
+    ancestor-or-self of a and s an ancestor-or-self of b; no pair is counted twice after splits
+    (checked as a leaves x links incidence product), and the exact leaf-to-leaf form factors of
+    the covered pairs sum to 1 for every leaf (closure of the enclosure)."""
+    scene = hradio.load_scene(SCENES / "furnace-box.xml")
+    h = hradio.solve(scene, method="hierarchical", eps=3e-4)
+    links, tree, leaves = h._links, h.tree, h.leaves
+    assert tree.max_level >= 3  # refined, at mixed levels
+    anc = np.zeros((len(leaves), tree.n_nodes), dtype=bool)
+    node = leaves.copy()
+    rows = np.arange(len(leaves))
+    while (node >= 0).any():  # walk up the tree, one level a step
+        ok = node >= 0
+        anc[rows[ok], node[ok]] = True
+        node = np.where(ok, tree.parent[np.maximum(node, 0)], -1)
+    R = anc[:, links.receiver].astype(np.float32)  # exact small integers; float for BLAS speed
+    S = anc[:, links.source].astype(np.float32)
+    cover = R @ S.T
+    assert cover.max() == 1.0
+    a, l = np.nonzero(R)
+    F = triangle_form_factors(h.element_vertices[a], h.scene_node_vertices(links.source[l]))
+    closure = np.bincount(a, weights=F, minlength=len(leaves))
+    np.testing.assert_allclose(closure, 1.0, atol=1e-4)
+
+
+def test_refinement_follows_the_shadow_boundary():
+    """scenes/occluder.xml: the floor's penumbra (0.75 < max(|x|, |z|) < 1.25, from the scene's
+    header) gets finer elements than its umbra (< 0.5) and its fully lit part (> 1.5)."""
+    scene = hradio.load_scene(SCENES / "occluder.xml")
+    h = hradio.solve(scene, method="hierarchical", eps=2e-5)
+    floor = h.element_shape == h.shape_names.index("floor")
+    c = h.element_vertices[floor].mean(axis=1)
+    r = np.maximum(np.abs(c[:, 0]), np.abs(c[:, 2]))
+    A = h.element_areas[floor]
+    penumbra = A[(r > 0.75) & (r < 1.25)].mean()
+    umbra = A[r < 0.5].mean()
+    lit = A[(r > 1.5) & (r < 1.9)].mean()
+    assert penumbra < 0.5 * umbra and penumbra < 0.5 * lit
+    # and the umbra is dark, the lit floor bright
+    B = h.radiosity[floor, 0]
+    assert B[r < 0.5].max() < 0.05 * B[(r > 1.5) & (r < 1.9)].mean()
+
+
+def test_deterministic():
+    """The same seed gives the same links and the same radiosity, bit for bit."""
+    scene = hradio.load_scene(SCENES / "occluder.xml")
+    a = hradio.solve(scene, method="hierarchical", eps=1e-4, seed=3)
+    b = hradio.solve(scene, method="hierarchical", eps=1e-4, seed=3)
+    for f in ("receiver", "source", "form_factor", "visibility"):
+        assert np.array_equal(getattr(a._links, f), getattr(b._links, f))
+    assert np.array_equal(a.radiosity, b.radiosity)
+
+
+def test_stats_and_options():
+    scene = hradio.load_scene(SCENES / "occluder.xml")
+    h = hradio.solve(scene, eps=1e-4)  # the default method
+    assert h.method == "hierarchical" and h.status == "converged"
+    s = h.stats
+    assert sum(s["elements_per_level"]) == s["n_elements"] == h.n_elements
+    assert sum(s["links_per_level"]) == s["n_links"]
+    assert s["n_rays"] > 0 and s["iterations"] == len(s["residuals"])
+    assert {"initial_links", "refine", "links", "solve", "total"} <= set(s["seconds"])
+    with pytest.raises(ValueError, match="oracle"):
+        hradio.solve(scene, oracle="nope")
+    with pytest.raises(ValueError, match="eps"):
+        hradio.solve(scene, eps=0)
+    h1 = hradio.solve(scene, eps=1e-4, max_iterations=1)
+    assert h1.status == "max_iterations" and not h1.success
