@@ -39,6 +39,8 @@ MIN_AREA_FRACTION = 1e-5
 #: solver's: a link's quadrature error is part of the oracle's error bound, so a link whose form
 #: factor is not accurate enough is refined rather than integrated harder.
 LINK_NEAR_RTOL = 1e-3
+#: Scenes with more patches than this are clustered by default.
+CLUSTER_MIN_PATCHES = 512
 #: Default refinement threshold: a link is refined when it may misplace more than this fraction
 #: of the scene's total emitted power.
 DEFAULT_EPS = 2e-5
@@ -76,13 +78,14 @@ class _Hierarchy:
             self.spread = np.concatenate([self.spread, np.zeros((len(new), 3))])
         return self.tree.first_child[nodes][:, None] + np.arange(4)[None, :], nodes
 
-    def sweep(self, links: Links) -> np.ndarray:
-        """One Jacobi sweep of gather + push-pull; returns the new B of every node."""
+    def sweep(self, links: Links, extra: np.ndarray | None = None) -> np.ndarray:
+        """One Jacobi sweep of gather + push-pull; returns the new B of every node. ``extra``:
+        irradiance (n_nodes, 3) gathered elsewhere (cluster links)."""
         t = self.tree
         n = t.n_nodes
-        H = np.empty((n, 3))
+        H = np.zeros((n, 3)) if extra is None else extra.copy()
         for c in range(3):  # colour channels
-            H[:, c] = np.bincount(links.receiver, weights=links.form_factor * self.B[links.source, c], minlength=n)
+            H[:, c] += np.bincount(links.receiver, weights=links.form_factor * self.B[links.source, c], minlength=n)
         levels = [np.nonzero(t.level == L)[0] for L in range(t.max_level + 1)]
         for L in range(1, len(levels)):  # push: a node receives what its ancestors gathered
             idx = levels[L]
@@ -130,6 +133,8 @@ def solve_hierarchical(
     n_rays: int = 8,
     seed: int = 0,
     oracle: str = "bf",
+    clustering: bool | None = None,
+    link_budget: int | None = None,
     callback=None,
     progress: bool = False,
 ):
@@ -155,6 +160,14 @@ def solve_hierarchical(
         Visibility sampler seed: the same seed gives the same links and radiosity bit for bit.
     oracle : str
         Name in :data:`hradio.refine.REFINE_ORACLES` (default ``"bf"``).
+    clustering : bool, optional
+        Start from one link, the root cluster to itself, over an octree of clusters
+        (:mod:`hradio.solve.clustering`; Smits et al. 1994, Sillion 1995) instead of linking
+        every facing pair of patches (k^2 links). Default: on for scenes of more than
+        ``CLUSTER_MIN_PATCHES`` patches.
+    link_budget : int, optional
+        Stop refining once the links (element and cluster) exceed this count; the solution is
+        then completed with the links made so far and ``status`` is ``"budget"``.
     callback : callable, optional
         ``callback(SolverState)`` after each sweep; return True to stop.
     progress : bool
@@ -178,11 +191,28 @@ def solve_hierarchical(
     if min_area is None:
         min_area = MIN_AREA_FRACTION * float(h.nodes.areas.sum())
     visibility = Visibility(scene, seed=seed)
-    links = _initial_links(h, visibility, n_rays, scene.scale)
-    n_initial = links.n_links
+    if clustering is None:
+        clustering = h.patches.n_patches > CLUSTER_MIN_PATCHES
+    cl = None
+    if clustering:
+        from ..clusters import build_clusters
+        from .clustering import Clustering
+
+        roots = np.arange(h.patches.n_patches)
+        cl = Clustering(build_clusters(h.nodes.vertices[roots], h.nodes.areas[roots], h.nodes.normals[roots]),
+                        None, h.patches.n_patches, visibility, n_rays, seed)
+        links = Links.empty()
+        n_initial = 1
+    else:
+        links = _initial_links(h, visibility, n_rays, scene.scale)
+        n_initial = links.n_links
     streams = 2 * n_initial
     seconds["initial_links"] = time.perf_counter() - t_start
     total_power = float((h.nodes.emission * h.nodes.areas[:, None]).sum(axis=0).max())
+    budget_hit = False
+
+    def n_all_links():
+        return links.n_links + (cl.links.n_links if cl is not None else 0)
     residuals = []
     iterations = 0
     status = "max_iterations"
@@ -192,7 +222,7 @@ def solve_hierarchical(
     def solve_sweeps():
         nonlocal iterations, status
         while iterations < max_iterations:  # solver sweeps
-            B = h.sweep(links)
+            B = h.sweep(links, None if cl is None else cl.gather(h.nodes, h.B, h.tree.n_nodes))
             res = relative_change(B[h.tree.first_child < 0], h.B[h.tree.first_child < 0])
             h.B = B
             iterations += 1
@@ -210,14 +240,30 @@ def solve_hierarchical(
         t0 = time.perf_counter()
         changed = False
         while passes < max_refinements:
+            if link_budget is not None and n_all_links() >= link_budget:
+                budget_hit = True
+                break
+            cl_changed = False
+            if cl is not None:  # open cluster links; element pairs join the element links
+                t1 = time.perf_counter()
+                er, es, cl_changed = cl.refine(h.nodes, h.B, h.nodes.reflectance.max(axis=1), eps=eps,
+                                               total_power=total_power)
+                if er.size:
+                    new = evaluate_links(er, es, h.nodes.vertices, h.nodes.normals, visibility, n_rays=n_rays,
+                                         stream_offset=streams, near_rtol=LINK_NEAR_RTOL)
+                    streams += 2 * new.n_links
+                    links = Links.concatenate([links, new.select(new.unoccluded > 0)])
+                seconds["links"] += time.perf_counter() - t1
             can_split = h.nodes.areas / 4.0 >= min_area * (1 - 1e-9)
             refine, split_rcv = oracle_fn(links, h.nodes.areas, h.nodes.reflectance, h.B, h.spread, eps=eps,
                                           total_power=total_power, can_split=can_split,
                                           n_rays=n_rays)
-            if not refine.any():
+            if not refine.any() and not cl_changed:
                 break
             changed = True
             passes += 1
+            if not refine.any():
+                continue
             sel = links.select(refine)
             by_rcv = split_rcv[refine]
             kids_r, nodes_r = h.split(sel.receiver[by_rcv])
@@ -245,6 +291,9 @@ def solve_hierarchical(
         seconds["solve"] += time.perf_counter() - t0
         if not ok:
             break
+        if budget_hit:
+            status = "budget"
+            break
         if not changed:
             status = "converged"
             break
@@ -266,7 +315,11 @@ def solve_hierarchical(
         "n_patches": h.patches.n_patches,
         "n_elements": len(leaves),
         "n_nodes": tree.n_nodes,
-        "n_links": links.n_links,
+        "n_links": n_all_links(),
+        "n_element_links": links.n_links,
+        "n_cluster_links": 0 if cl is None else cl.links.n_links,
+        "n_clusters": 0 if cl is None else cl.ct.n_clusters,
+        "clustering": bool(clustering),
         "n_initial_links": n_initial,
         "n_rays": visibility.rays_traced,
         "refinement_passes": passes,
@@ -283,10 +336,15 @@ def solve_hierarchical(
                      f"(relative change {residuals[-1]:.2e} <= rtol {rtol:g})",
         "max_iterations": f"not converged after {iterations} sweeps (relative change {residuals[-1]:.2e} > rtol {rtol:g})",
         "stopped": f"stopped by the callback after {iterations} sweeps",
+        "budget": f"link budget {link_budget} reached after {passes} refinement passes: the solution is complete "
+                  f"for the {n_all_links()} links made so far ({iterations} sweeps, relative change "
+                  f"{residuals[-1] if residuals else float('nan'):.2e})",
     }[status]
     sol = Solution(scene=scene, patches=h.patches, tree=tree, leaves=leaves, elements=elements, radiosity=radiosity,
                    stats=stats, status=status, message=message, method="hierarchical",
                    options={"eps": eps, "min_area": min_area, "rtol": rtol, "max_iterations": max_iterations,
-                            "n_rays": n_rays, "seed": seed, "oracle": oracle})
+                            "n_rays": n_rays, "seed": seed, "oracle": oracle, "clustering": bool(clustering),
+                            "link_budget": link_budget})
     sol._links = links
+    sol._cluster_links = None if cl is None else cl.links
     return sol

@@ -1,0 +1,258 @@
+"""Cluster links for hierarchical radiosity: light exchanged between whole groups of patches.
+
+Smits, Arvo & Greenberg (1994) and Sillion (1995): links may join clusters (:mod:`hradio.clusters`)
+as well as elements, so a large scene starts from ONE link, the root cluster to itself, and
+refinement opens clusters only where the oracle asks. Links whose two ends are elements are
+ordinary element links (:mod:`hradio.links`); this module handles the links with a cluster end.
+
+Transfer over a cluster link R <- S (centres c_R, c_S, distance d, unit direction w from R to S):
+
+- source intensity [W/sr] towards R: a cluster radiates isotropically, I = P_S / (4 pi) with
+  P_S = sum A_i B_i its exitant power (Sillion 1995, isotropic clusters); an element radiates as
+  a Lambertian surface, I = B_s A_s max(n_s . (-w), 0) / pi;
+- flux density at R [W/m^2 across w]: Phi = H_RS I / d^2, H_RS in [0, 1] the fraction of shadow
+  rays between random points of the two ends that are unoccluded *and* leave and reach the front
+  of the sampled patches (so a cluster whose patches face away sends less);
+- an element receiver gets irradiance Phi max(n_R . w, 0); a cluster receiver passes it down to
+  the patches below it as H_i = kappa Phi max(0, 1/4 + n_i . w / 2) (first-order spherical-harmonic
+  fit of the clamped cosine), with kappa = min(1, pi r_R^2 / A_proj,R(w)).
+
+**Conservative bound** (never creates light): the power a cluster receiver takes from one link
+is at most Phi pi r_R^2, the flux through the cross-section of its bounding sphere (Smits et al.
+1994 bound cluster transfers by their bounding volumes; kappa enforces it), and an isotropic
+source's power P_S spreads over the full sphere of directions, of which every receiver takes its
+solid angle's share at most; visibility only lowers it. So sum over receivers <= P_S.
+
+Admissibility: the point approximation is used only when d > ADMISSIBILITY * (r_R + r_S) (so a
+receiver inside a source cluster's bounding sphere can never receive its own light); closer
+links, and a cluster's self-link, are always opened. Otherwise the link's error is estimated as
+rho_R Phi A_proj,R ((r_R + r_S) / d + u), u the visibility uncertainty (1 for partial, 1/(n+2)
+for unanimous rays), and refined when it exceeds eps * P like element links. The end with the
+larger bounding radius is opened; element ends are left to the element oracle.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..clusters import ClusterTree
+
+#: A cluster link is kept only if the centres are farther apart than this times r_R + r_S.
+ADMISSIBILITY = 1.5
+
+
+def cluster_index(node):
+    return -np.asarray(node) - 1
+
+
+@dataclasses.dataclass(eq=False)
+class ClusterLinks:
+    receiver: np.ndarray  # node ids (negative: clusters)
+    source: np.ndarray
+    visibility: np.ndarray
+
+    @property
+    def n_links(self) -> int:
+        return int(self.receiver.shape[0])
+
+    def select(self, m) -> "ClusterLinks":
+        return ClusterLinks(self.receiver[m], self.source[m], self.visibility[m])
+
+
+class Clustering:
+    """Cluster tree + cluster links of one solve (see the module docstring)."""
+
+    def __init__(self, ct: ClusterTree, node_geometry, n_patches: int, visibility, n_rays: int, seed: int):
+        self.ct = ct
+        self.geo = node_geometry  # callable -> (Elements of all element nodes)
+        self.n_patches = n_patches
+        self.visibility = visibility
+        self.n_rays = int(n_rays)
+        self.rng = np.random.default_rng(seed)
+        root = np.array([-1])
+        self.links = ClusterLinks(root, root, np.ones(1))
+        self.n_initial = 1
+        # the leaf cluster of each patch
+        owner, kid = ct.children(np.arange(ct.n_clusters))
+        is_patch = kid >= 0
+        self.patch_cluster = np.empty(n_patches, dtype=np.int64)
+        self.patch_cluster[kid[is_patch]] = owner[is_patch]
+
+    # ---------------------------------------------------------------- geometry of link ends
+    def _ends(self, ids, nodes):
+        ids = np.asarray(ids)
+        c = ids < 0
+        ci = cluster_index(ids[c])
+        center = np.empty((len(ids), 3))
+        radius = np.empty(len(ids))
+        area = np.empty(len(ids))
+        e = ids[~c]
+        center[c] = self.ct.center[ci]
+        radius[c] = self.ct.radius[ci]
+        area[c] = self.ct.area[ci]
+        v = nodes.vertices[e]
+        cen = v.mean(axis=1)
+        center[~c] = cen
+        radius[~c] = np.linalg.norm(v - cen[:, None], axis=2).max(axis=1)
+        area[~c] = nodes.areas[e]
+        return c, center, radius, area
+
+    def _sample_points(self, ids, nodes, k):
+        """k random surface points (and the normals of their patches) per end."""
+        ids = np.repeat(np.asarray(ids), k)
+        c = ids < 0
+        tri_node = ids.copy()
+        ci = cluster_index(ids[c])
+        lo, hi = self.ct.start[ci], self.ct.stop[ci]
+        pick = lo + np.floor(self.rng.random(len(ci)) * (hi - lo)).astype(np.int64)
+        tri_node[c] = self.ct.order[np.minimum(pick, hi - 1)]  # a patch root of the cluster
+        v = nodes.vertices[tri_node]
+        u = self.rng.random((len(ids), 2))
+        su = np.sqrt(u[:, 0])
+        b = np.stack([1 - su, u[:, 1] * su, su * (1 - u[:, 1])], axis=1)
+        return np.einsum("nk,nkj->nj", b, v), nodes.normals[tri_node]
+
+    def evaluate(self, rcv, src, nodes) -> ClusterLinks:
+        """Visibility of new cluster links (n_rays rays each; facing-away samples count as hidden)."""
+        n = len(rcv)
+        if n == 0:
+            return ClusterLinks(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
+        k = self.n_rays
+        p, n_p = self._sample_points(rcv, nodes, k)
+        q, n_q = self._sample_points(src, nodes, k)
+        d = q - p
+        facing = (np.einsum("ij,ij->i", n_p, d) > 0) & (np.einsum("ij,ij->i", n_q, d) < 0)
+        vis = np.zeros(n * k, dtype=bool)
+        if facing.any():
+            vis[facing] = self.visibility.visible(p[facing], n_p[facing], q[facing], n_q[facing])
+        return ClusterLinks(np.asarray(rcv, np.int64), np.asarray(src, np.int64), vis.reshape(n, k).mean(axis=1))
+
+    # ---------------------------------------------------------------- power and transfer
+    def powers(self, nodes, B):
+        """Exitant power [W] of every cluster (sums over its patch range) and of element nodes."""
+        P_patch = B[: self.n_patches] * nodes.areas[: self.n_patches, None]
+        cs = np.concatenate([np.zeros((1, 3)), np.cumsum(P_patch[self.ct.order], axis=0)])
+        return cs[self.ct.stop] - cs[self.ct.start]
+
+    def _transfer(self, links: ClusterLinks, nodes, B):
+        """Flux density Phi (n, 3), direction w (n, 3), receiver flags and geometry."""
+        cr, c_R, r_R, a_R = self._ends(links.receiver, nodes)
+        cs_, c_S, r_S, a_S = self._ends(links.source, nodes)
+        dv = c_S - c_R
+        d = np.maximum(np.linalg.norm(dv, axis=1), 1e-30)
+        w = dv / d[:, None]
+        I = np.empty((links.n_links, 3))
+        Pc = self.powers(nodes, B)
+        I[cs_] = Pc[cluster_index(links.source[cs_])] / (4 * np.pi)
+        e = links.source[~cs_]
+        cos_s = np.maximum(-np.einsum("ij,ij->i", nodes.normals[e], w[~cs_]), 0.0)
+        I[~cs_] = B[e] * (nodes.areas[e] * cos_s / np.pi)[:, None]
+        Phi = links.visibility[:, None] * I / (d * d)[:, None]
+        return Phi, w, d, cr, r_R, a_R, r_S
+
+    def _aproj(self, links, w, cr, nodes):
+        a = np.empty(links.n_links)
+        a[cr] = self.ct.projected_area(cluster_index(links.receiver[cr]), w[cr])
+        e = links.receiver[~cr]
+        a[~cr] = nodes.areas[e] * np.maximum(np.einsum("ij,ij->i", nodes.normals[e], w[~cr]), 0.0)
+        return a
+
+    def gather(self, nodes, B, n_nodes):
+        """Irradiance H (n_nodes, 3) that the cluster links deliver to element nodes."""
+        H = np.zeros((n_nodes, 3))
+        L = self.links
+        if L.n_links == 0:
+            return H
+        Phi, w, d, cr, r_R, a_R, _ = self._transfer(L, nodes, B)
+        e = L.receiver[~cr]
+        cosr = np.maximum(np.einsum("ij,ij->i", nodes.normals[e], w[~cr]), 0.0)
+        for c in range(3):
+            H[:, c] += np.bincount(e, weights=Phi[~cr, c] * cosr, minlength=n_nodes)
+        if cr.any():
+            ci = cluster_index(L.receiver[cr])
+            aproj = self._aproj(L, w, cr, nodes)[cr]
+            kappa = np.minimum(1.0, np.pi * r_R[cr] ** 2 / np.maximum(aproj, 1e-300))
+            m = self.ct.n_clusters
+            c0 = np.zeros((m, 3))
+            c1 = np.zeros((m, 3, 3))
+            for c in range(3):
+                f = kappa * Phi[cr, c]
+                c0[:, c] = np.bincount(ci, weights=f / 4.0, minlength=m)
+                for a in range(3):
+                    c1[:, c, a] = np.bincount(ci, weights=f * w[cr, a] / 2.0, minlength=m)
+            for lev in range(1, int(self.ct.level.max()) + 1):  # push down the cluster levels
+                idx = np.nonzero(self.ct.level == lev)[0]
+                c0[idx] += c0[self.ct.parent[idx]]
+                c1[idx] += c1[self.ct.parent[idx]]
+            pc = self.patch_cluster
+            n_p = nodes.normals[: self.n_patches]
+            H[: self.n_patches] += np.maximum(c0[pc] + np.einsum("pca,pa->pc", c1[pc], n_p), 0.0)
+        return H
+
+    # ---------------------------------------------------------------- refinement
+    def refine(self, nodes, B, reflectance_max, *, eps, total_power):
+        """One pass: open the cluster links that must or should be opened. Returns the new
+        element <- element pairs (receiver, source) for the element-link evaluator, and whether
+        anything changed."""
+        L = self.links
+        if L.n_links == 0:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64), False
+        Phi, w, d, cr, r_R, a_R, r_S = self._transfer(L, nodes, B)
+        cs_ = L.source < 0
+        self_link = L.receiver == L.source
+        admissible = (d > ADMISSIBILITY * (r_R + r_S)) & ~self_link
+        rho = np.where(cr, 1.0, reflectance_max[np.maximum(L.receiver, 0)])
+        partial = (L.visibility > 0) & (L.visibility < 1)
+        u = np.where(partial, 1.0, 1.0 / (self.n_rays + 2.0))
+        # the error of an unseen (H = 0) link: what it would carry if visible
+        Phi_open = np.where(L.visibility[:, None] > 0, Phi / np.maximum(L.visibility, 1e-30)[:, None], 0.0)
+        if (L.visibility == 0).any():
+            Phi_open = np.where(L.visibility[:, None] > 0, Phi_open,
+                                self._transfer(ClusterLinks(L.receiver, L.source, np.ones(L.n_links)), nodes, B)[0])
+        aproj = self._aproj(L, w, cr, nodes)
+        err = rho * Phi_open.max(axis=1) * aproj * ((r_R + r_S) / d + u)
+        open_ = ~admissible | (err > eps * total_power)
+        if not open_.any():
+            return np.zeros(0, np.int64), np.zeros(0, np.int64), False
+        sel = L.select(open_)
+        keep = L.select(~open_)
+        s_self = sel.receiver == sel.source
+        # which end: the cluster end with the larger radius (element ends are never opened here)
+        rR, rS = r_R[open_], r_S[open_]
+        rc, sc = sel.receiver < 0, sel.source < 0
+        open_rcv = rc & (~sc | (rR >= rS)) & ~s_self
+        open_src = ~open_rcv & sc & ~s_self
+        parts_r, parts_s = [], []
+        # self-links: every ordered pair of children (a child patch with itself is planar: skipped)
+        if s_self.any():
+            ci = cluster_index(sel.receiver[s_self])
+            own, kid = self.ct.children(ci)
+            counts = np.bincount(own, minlength=len(ci))
+            # all pairs within each owner group
+            start = np.cumsum(counts) - counts
+            pair_counts = counts**2
+            grp = np.repeat(np.arange(len(ci)), pair_counts)
+            local = np.arange(pair_counts.sum()) - np.repeat(np.cumsum(pair_counts) - pair_counts, pair_counts)
+            a = kid[start[grp] + local // counts[grp]]
+            b = kid[start[grp] + local % counts[grp]]
+            ok = (a != b) | (a < 0)
+            parts_r.append(a[ok])
+            parts_s.append(b[ok])
+        if open_rcv.any():
+            own, kid = self.ct.children(cluster_index(sel.receiver[open_rcv]))
+            parts_r.append(kid)
+            parts_s.append(sel.source[open_rcv][own])
+        if open_src.any():
+            own, kid = self.ct.children(cluster_index(sel.source[open_src]))
+            parts_r.append(sel.receiver[open_src][own])
+            parts_s.append(kid)
+        new_r = np.concatenate(parts_r) if parts_r else np.zeros(0, np.int64)
+        new_s = np.concatenate(parts_s) if parts_s else np.zeros(0, np.int64)
+        both_el = (new_r >= 0) & (new_s >= 0)
+        fresh = self.evaluate(new_r[~both_el], new_s[~both_el], nodes)
+        self.links = ClusterLinks(np.concatenate([keep.receiver, fresh.receiver]),
+                                  np.concatenate([keep.source, fresh.source]),
+                                  np.concatenate([keep.visibility, fresh.visibility]))
+        return new_r[both_el], new_s[both_el], True
