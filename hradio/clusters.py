@@ -138,8 +138,16 @@ def build_clusters(vertices: np.ndarray, areas: np.ndarray, normals: np.ndarray,
     child_ptr = np.searchsorted(owners, np.arange(m + 1))
     # geometry per cluster from its contiguous patch range
     v = vertices[order]
-    vmin = np.minimum.reduceat(v.min(axis=1), start, axis=0)
-    vmax = np.maximum.reduceat(v.max(axis=1), start, axis=0)
+    lo_p = np.vstack([v.min(axis=1), np.zeros((1, 3))])  # a dummy row so stop = n is a valid index
+    hi_p = np.vstack([v.max(axis=1), np.zeros((1, 3))])
+    vmin = np.empty((m, 3))
+    vmax = np.empty((m, 3))
+    for lev in np.unique(level):  # ranges of one level are disjoint and ascending
+        ids = np.nonzero(level == lev)[0]
+        ids = ids[np.argsort(start[ids], kind="stable")]
+        bounds = np.stack([start[ids], stop[ids]], axis=1).ravel()
+        vmin[ids] = np.minimum.reduceat(lo_p, bounds, axis=0)[::2]
+        vmax[ids] = np.maximum.reduceat(hi_p, bounds, axis=0)[::2]
     a = areas[order]
     csum = np.concatenate([[0.0], np.cumsum(a)])
     area = csum[stop] - csum[start]

@@ -1,0 +1,87 @@
+"""Clustering (Smits et al. 1994, Sillion 1995): one initial link, agreement with the unclustered
+hierarchy, conservation in a furnace filled with objects, and the link budget."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import hradio
+from hradio.clusters import build_clusters
+from hradio.mesh import make_elements, patches_of
+
+from builders import SCENES, array_scene, box_quads, quad_triangles
+
+
+def _shape_means(sol):
+    A = sol.element_areas
+    out = []
+    for k in range(len(sol.shape_names)):
+        m = sol.element_shape == k
+        out.append(sol.radiosity[m].T @ A[m] / A[m].sum())
+    return np.array(out)
+
+
+def test_cluster_tree_partitions_the_patches():
+    """Every patch is the child of exactly one leaf cluster; the root holds the total area."""
+    scene = hradio.load_scene(SCENES / "cornell-box.xml")
+    p = patches_of(scene)
+    el = make_elements(scene, p, np.arange(p.n_patches), np.zeros(p.n_patches, int), np.zeros((p.n_patches, 3), int))
+    ct = build_clusters(el.vertices, el.areas, el.normals, leaf_size=2)
+    kids = ct.child_ids[ct.child_ids >= 0]
+    assert np.array_equal(np.sort(kids), np.arange(p.n_patches))
+    assert ct.area[0] == pytest.approx(el.areas.sum(), rel=1e-12)
+    assert (ct.radius[1:] <= ct.radius[ct.parent[1:]] + 1e-9).all()  # children inside parents
+
+
+def test_clustering_on_and_off_agree():
+    """Cornell box: the converged shape averages with and without clustering agree within 1%
+    (measured 0.3%); with clustering the solve starts from exactly one link, root <- root."""
+    scene = hradio.load_scene(SCENES / "cornell-box.xml")
+    off = hradio.solve(scene, eps=2e-5, clustering=False)
+    on = hradio.solve(scene, eps=2e-5, clustering=True)
+    assert on.stats["n_initial_links"] == 1 and on.stats["clustering"]
+    assert off.stats["n_initial_links"] > 100
+    a, b = _shape_means(off), _shape_means(on)
+    np.testing.assert_allclose(b, a, rtol=1e-2)
+
+
+def _furnace_with_objects():
+    """Closed 4 x 4 x 4 box (inward) holding a 4 x 4 grid of 0.5-cubes (outward faces); every
+    surface has E = 1 and rho = 0.5: in a closed enclosure the exact answer is B = E/(1-rho) = 2."""
+    tris = [t for q in box_quads((4.0, 4.0, 4.0)).values() for t in quad_triangles(q)]
+    cube = box_quads((0.5, 0.5, 0.5))
+    for i in range(4):
+        for j in range(4):
+            off = np.array([0.5 + i, 1.0 + 0.5 * ((i + j) % 3), 0.5 + j])
+            for q in cube.values():
+                q = (q + off)[::-1]  # outward
+                tris += quad_triangles(q)
+    return array_scene(tris, 0.5, 1.0)
+
+
+def test_cluster_transfers_create_no_energy():
+    """In the closed furnace filled with objects, the irradiance all elements receive,
+    sum H A with H = (B - E) / rho, cannot exceed the radiosity all of them send out, sum B A:
+    light is only redistributed (per channel). The area-weighted B stays within 5% of 2."""
+    scene = _furnace_with_objects()
+    sol = hradio.solve(scene, eps=1e-3, clustering=True)
+    assert sol.stats["n_cluster_links"] > 0
+    A = sol.element_areas[:, None]
+    B = sol.radiosity
+    H = (B - sol.element_emission) / sol.element_reflectance
+    received = (H * A).sum(axis=0)
+    sent = (B * A).sum(axis=0)
+    assert (received <= sent).all(), (received, sent)
+    mean_B = (B * A).sum(axis=0) / A.sum()
+    np.testing.assert_allclose(mean_B, 2.0, rtol=5e-2)
+
+
+def test_link_budget_gives_a_coarser_complete_solution():
+    scene = _furnace_with_objects()
+    full = hradio.solve(scene, eps=1e-3, clustering=True)
+    small = hradio.solve(scene, eps=1e-3, clustering=True, link_budget=2000)
+    assert small.status == "budget" and "budget" in small.message
+    assert small.stats["n_links"] < full.stats["n_links"]
+    assert small.n_elements <= full.n_elements
+    assert np.isfinite(small.radiosity).all() and (small.radiosity > 0).all()
