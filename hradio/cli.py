@@ -43,6 +43,10 @@ def _parser():
     r.add_argument("--spp", type=int, default=16, help="samples per pixel (default 16)")
     r.add_argument("--png", action="store_true", help="also write an sRGB PNG preview beside the EXR")
     r.add_argument("--exposure", type=float, default=0.0, help="PNG exposure in stops (default 0)")
+    r.add_argument("--link-budget", type=int, default=None,
+                   help="hierarchical: stop refining at this many links (status 'budget')")
+    r.add_argument("--clustering", choices=("auto", "on", "off"), default="auto",
+                   help="hierarchical: cluster the patches (default auto: on above 512 patches)")
     r.add_argument("--save-solution", default=None, help="also save the solution (.npz) to re-render later")
     r.add_argument("--rtol", type=float, default=1e-6, help="solver tolerance (default 1e-6)")
     r.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -96,7 +100,16 @@ def _render(args):
                 options["min_area"] = args.min_area
             elif args.max_edge is not None:
                 options["min_area"] = 3**0.5 / 4 * args.max_edge**2
+            if args.link_budget is not None:
+                options["link_budget"] = args.link_budget
+            if args.clustering != "auto":
+                options["clustering"] = args.clustering == "on"
             setting = ", ".join(f"{k} {v:.4g}" for k, v in options.items() if k in ("eps", "min_area")) or "defaults"
+            from hradio.solve.hierarchical import estimate
+
+            est = estimate(scene, **{k: v for k, v in options.items() if k in ("eps", "clustering")})
+            print(f"{src}: estimate for this solve: {est['patches']} patches, about {est['links']:.3g} links, "
+                  f"{est['memory_gib']:.2g} GiB (a rough model; use --link-budget to cap it)", file=sys.stderr)
         print(f"{src}: {scene.n_triangles} triangles, {len(scene.shapes)} shapes; {args.method} ({setting})",
               file=sys.stderr)
         solution = hradio.solve(scene, method=args.method, **options)

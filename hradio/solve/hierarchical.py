@@ -122,6 +122,27 @@ def _initial_links(h: _Hierarchy, visibility, n_rays, scale):
     return links.select(links.unoccluded > 0)
 
 
+#: Links per patch measured at eps = 1e-3 (modern hall, 57k patches: 10.7M links), used by
+#: :func:`estimate`; the count grows roughly as eps^-0.4 (Cornell box, 3e-4 .. 5e-6).
+LINKS_PER_PATCH_AT_1E3 = 190.0
+#: Bytes per link during refinement (arrays plus the evaluation temporaries), measured.
+BYTES_PER_LINK = 700.0
+
+
+def estimate(scene: Scene, *, eps: float = DEFAULT_EPS, clustering: bool | None = None) -> dict:
+    """Rough a-priori size of a hierarchical solve: patches, links and peak memory [GiB].
+
+    A model fitted to measured runs, not a bound: links ~ LINKS_PER_PATCH_AT_1E3 * patches *
+    (eps / 1e-3)^-0.4 with clustering; without it the k (k - 1) initial links come first."""
+    k = int(patches_of(scene).n_patches)
+    if clustering is None:
+        clustering = k > CLUSTER_MIN_PATCHES
+    links = LINKS_PER_PATCH_AT_1E3 * k * (eps / 1e-3) ** -0.4
+    if not clustering:
+        links = max(links, float(k) * (k - 1))
+    return {"patches": k, "links": links, "memory_gib": links * BYTES_PER_LINK / 2**30, "clustering": clustering}
+
+
 def solve_hierarchical(
     scene: Scene,
     *,
