@@ -218,15 +218,14 @@ CASES = {case.name: case for case in (
              element_samples=4096, quick=False),
     _cornell("cornell-box-quick", resolution=(64, 64), spp=512, max_edge=70.0,
              element_samples=1024, quick=True),
-    _modern_hall("modern-hall", resolution=(320, 180), spp=1024, eps=2e-5, quick=False),
-    _modern_hall("modern-hall-quick", resolution=(96, 54), spp=256, eps=2e-4, quick=True),
+    _modern_hall("modern-hall", resolution=(320, 180), spp=1024, eps=1e-3, quick=False),
+    _modern_hall("modern-hall-quick", resolution=(96, 54), spp=256, eps=1e-2, quick=True),
 )}
 
 #: Quick variants left out of the quick suite, with the reason (measured, December 2026).
 NOT_IN_QUICK_SUITE = {
-    "modern-hall-quick": "hradio's hierarchical solver links every facing pair of input patches "
-                         "first (no clustering yet); on the hall's 28,749 triangles it had not "
-                         "finished after 7 minutes on 2 cores, far over the quick suite's 2-3 "
+    "modern-hall-quick": "the hall's 57k patches take minutes to solve even clustered at eps 1e-2 "
+                         "on 2 cores (335 s at eps 1e-3, measured), over the quick suite's 2-3 "
                          "minute budget. Run it with --case modern-hall-quick.",
 }
 
