@@ -81,3 +81,30 @@ def format_table(headers, rows) -> str:
     widths = [max(len(r[c]) for r in cells) for c in range(len(headers))]
     line = lambda r: "  ".join(v.rjust(w) if k else v.ljust(w) for k, (v, w) in enumerate(zip(r, widths)))  # noqa: E731
     return "\n".join([line(cells[0]), "  ".join("-" * w for w in widths)] + [line(r) for r in cells[1:]])
+
+
+def radiosity_at_centroids(solution, elements) -> np.ndarray:
+    """(n, 3) radiosity of ``solution`` at the centroids of ``elements`` (any
+    :class:`hradio.mesh.Elements` of the same scene, e.g. another solution's, on another mesh).
+
+    Each centroid is taken in barycentric coordinates of its scene triangle (the mean of the
+    element's barycentric corners), on the same side; :func:`hradio.hierarchy.locate` descends
+    ``solution.tree`` from that side's patch to the leaf holding it, whose value is returned.
+    ValueError if some element lies on a triangle side that ``solution`` has no patch for.
+    """
+    from hradio.hierarchy import locate
+
+    n_tri = solution.scene.n_triangles
+    patch_of = np.full(2 * n_tri, -1, dtype=np.int64)  # (triangle, side) -> patch of `solution`
+    patch_of[2 * solution.patches.triangle + solution.patches.side] = np.arange(solution.patches.n_patches)
+    patch = patch_of[2 * elements.triangle + elements.side.astype(np.int64)]
+    if (patch < 0).any():
+        raise ValueError(f"{int((patch < 0).sum())} element(s) lie on triangle sides without a patch in the solution")
+    centroid = elements.bary.mean(axis=1)  # (n, 2) barycentric (b1, b2)
+    node = locate(solution.tree, patch, centroid[:, 0], centroid[:, 1])
+    element_of = np.full(solution.tree.n_nodes, -1, dtype=np.int64)  # leaf node -> element index
+    element_of[solution.leaves] = np.arange(len(solution.leaves))
+    idx = element_of[node]
+    if (idx < 0).any():
+        raise ValueError("locate() returned inner nodes: the solution's leaves do not cover its tree")
+    return solution.radiosity[idx]
