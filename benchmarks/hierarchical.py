@@ -153,23 +153,22 @@ def measure_scene(name, path, args) -> dict:
     k = patches_of(scene).n_patches
     pairs = k * (k - 1) / 2
     header = f"\n=== {name}: {path} ({scene.n_triangles} triangles, {k} patches, {len(caught)} importer warnings)"
-    method = "clustered" if "clustered" in hradio.SOLVE_METHODS else "hierarchical"
-    if method == "hierarchical" and pairs > args.max_initial_pairs:
-        return {"name": name, "header": header, "skipped": (
-            f"skipped: the hierarchical solver (no 'clustered' method in hradio.SOLVE_METHODS: "
-            f"{sorted(hradio.SOLVE_METHODS)}) first links every facing pair of the {k} patches, "
-            f"k(k-1)/2 = {pairs:.3g} initial pairs, above --max-initial-pairs {args.max_initial_pairs:.3g}; "
-            "it needs clustering (a 'clustered' solver) to run here")}
+    method = "hierarchical"
+    # above --max-initial-pairs the k(k-1)/2 patch pairs cannot all be linked: start from one
+    # cluster link instead (clustering, Smits et al. 1994)
+    clustering = bool(pairs > args.max_initial_pairs)
+    eps_list = args.hall_eps if (clustering and name == "hall") else args.eps
     dense = DenseRuns(scene, max_dense=args.max_dense, progress=args.progress)
     hier = []
-    for eps in args.eps:  # refinement thresholds
-        sol = hradio.solve(scene, method=method, eps=eps, progress=args.progress)
+    for eps in eps_list:  # refinement thresholds
+        sol = hradio.solve(scene, method=method, eps=eps, clustering=clustering, progress=args.progress)
         hier.append((eps, sol, dense.at(sol.stats["n_elements"])))
     reference = dense.at(args.max_dense)
     if isinstance(reference, str) or reference is None:  # the finest dense run that did run instead
         runs = dense.solutions()
         reference = runs[-1] if runs else None
-    return {"name": name, "header": header + f"\nmethod {method!r}; initial pairs k(k-1)/2 = {pairs:.3g}",
+    return {"name": name, "header": header + f"\nmethod {method!r}, clustering {clustering}; "
+                                             f"initial pairs k(k-1)/2 = {pairs:.3g}",
             "method": method, "dense": dense, "hier": hier, "reference": reference}
 
 
@@ -299,7 +298,9 @@ def main(argv=None):
     ap.add_argument("--max-dense", type=int, default=16000,
                     help="largest dense solve in elements; also the reference size (default 16000)")
     ap.add_argument("--max-initial-pairs", type=float, default=2e7,
-                    help="skip the unclustered hierarchical solver above this many initial patch pairs (default 2e7)")
+                    help="cluster (start from one link) above this many initial patch pairs (default 2e7)")
+    ap.add_argument("--hall-eps", type=float, nargs="+", default=[3e-2, 1e-2],
+                        help="eps values for the clustered modern hall (default 3e-2 1e-2; each takes minutes)")
     ap.add_argument("--quick", action="store_true",
                     help="eps 3e-4 1e-4, dense at most 2000 elements, reference render at 16 spp")
     ap.add_argument("--spp", type=int, default=64, help="samples per pixel of the Mitsuba reference (default 64)")
