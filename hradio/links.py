@@ -56,8 +56,26 @@ def child_centroids(vertices: np.ndarray) -> np.ndarray:
     return np.einsum("kc,ncj->nkj", w, vertices)
 
 
+#: Links evaluated per batch (bounds the temporaries: about 1 kB a link).
+LINK_BATCH = 1 << 19
+
+
 def evaluate_links(receiver, source, node_vertices, node_normals, visibility, *, n_rays: int, stream_offset: int,
                    near_rtol: float | None = None):
+    """:class:`Links` for receiver <- source node pairs, in batches of LINK_BATCH (see
+    :func:`_evaluate_batch`)."""
+    receiver = np.asarray(receiver, dtype=np.int64)
+    source = np.asarray(source, dtype=np.int64)
+    parts = [
+        _evaluate_batch(receiver[s:s + LINK_BATCH], source[s:s + LINK_BATCH], node_vertices, node_normals, visibility,
+                        n_rays=n_rays, stream_offset=stream_offset + s, near_rtol=near_rtol)
+        for s in range(0, len(receiver), LINK_BATCH)  # batches of links, each whole-array
+    ]
+    return Links.concatenate(parts)
+
+
+def _evaluate_batch(receiver, source, node_vertices, node_normals, visibility, *, n_rays: int, stream_offset: int,
+                    near_rtol: float | None = None):
     """:class:`Links` for receiver <- source node pairs, with form factors, errors and visibility.
 
     ``near_rtol`` loosens the adaptive quadrature of near pairs (the kernel's default when None);

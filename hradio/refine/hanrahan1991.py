@@ -54,6 +54,7 @@ class BFOracle:
         splittable_r = can_split[r]
         splittable_s = can_split[s]
         refine = (err > eps * total_power) & (splittable_r | splittable_s)
+        self.last_error = err
         larger_is_receiver = node_area[r] >= node_area[s]
         split_receiver = np.where(splittable_r & splittable_s, larger_is_receiver, splittable_r)
         return refine, split_receiver

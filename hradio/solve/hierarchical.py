@@ -156,6 +156,7 @@ def solve_hierarchical(
     oracle: str = "bf",
     clustering: bool | None = None,
     link_budget: int | None = None,
+    memory_limit: int | None = None,
     callback=None,
     progress: bool = False,
 ):
@@ -188,7 +189,11 @@ def solve_hierarchical(
         ``CLUSTER_MIN_PATCHES`` patches.
     link_budget : int, optional
         Stop refining once the links (element and cluster) exceed this count; the solution is
-        then completed with the links made so far and ``status`` is ``"budget"``.
+        then completed with the links made so far and ``status`` is ``"budget"``. Default: as
+        many as ``memory_limit`` holds at ``BYTES_PER_LINK`` each.
+    memory_limit : int, optional
+        Bytes the solve may use; default half the available memory. Sets the default link
+        budget, so a large scene stops refining gracefully instead of exhausting memory.
     callback : callable, optional
         ``callback(SolverState)`` after each sweep; return True to stop.
     progress : bool
@@ -206,6 +211,11 @@ def solve_hierarchical(
     if not rtol > 0:
         raise ValueError(f"rtol must be > 0, got {rtol!r}")
     oracle_fn = get_oracle(oracle)
+    if link_budget is None:
+        from .dense import available_memory
+
+        limit = memory_limit if memory_limit is not None else available_memory() // 2
+        link_budget = max(1000, int(limit / BYTES_PER_LINK))
     seconds = {"initial_links": 0.0, "refine": 0.0, "links": 0.0, "solve": 0.0}
     t_start = time.perf_counter()
     h = _Hierarchy(scene)
@@ -279,6 +289,12 @@ def solve_hierarchical(
             refine, split_rcv = oracle_fn(links, h.nodes.areas, h.nodes.reflectance, h.B, h.spread, eps=eps,
                                           total_power=total_power, can_split=can_split,
                                           n_rays=n_rays)
+            room = (link_budget - n_all_links()) // 3  # a refined link becomes four
+            if refine.sum() > max(room, 0):  # refine the worst links the budget still allows
+                budget_hit = True
+                worst = np.argsort(-np.where(refine, oracle_fn.last_error, -np.inf), kind="stable")[:max(room, 0)]
+                refine = np.zeros_like(refine)
+                refine[worst] = True
             if not refine.any() and not cl_changed:
                 break
             changed = True
