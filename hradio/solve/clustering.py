@@ -23,6 +23,9 @@ is at most Phi pi r_R^2, the flux through the cross-section of its bounding sphe
 source's power P_S spreads over the full sphere of directions, of which every receiver takes its
 solid angle's share at most; visibility only lowers it. So sum over receivers <= P_S.
 
+A link the refinement could not open because the link budget ran out is evaluated with the
+distance floored at r_R + r_S (a self-link at 2 r), which keeps it finite and bounded.
+
 Admissibility: the point approximation is used only when d > ADMISSIBILITY * (r_R + r_S) (so a
 receiver inside a source cluster's bounding sphere can never receive its own light); closer
 links, and a cluster's self-link, are always opened. Otherwise the link's error is estimated as
@@ -141,8 +144,12 @@ class Clustering:
         cr, c_R, r_R, a_R = self._ends(links.receiver, nodes)
         cs_, c_S, r_S, a_S = self._ends(links.source, nodes)
         dv = c_S - c_R
-        d = np.maximum(np.linalg.norm(dv, axis=1), 1e-30)
-        w = dv / d[:, None]
+        dist = np.linalg.norm(dv, axis=1)
+        w = dv / np.maximum(dist, 1e-300)[:, None]
+        # links the oracle could not open (the link budget ran out) may be non-admissible, even
+        # self-links (d = 0): the point approximation then uses d >= r_R + r_S, which keeps the
+        # transfer finite and, with kappa, within the cross-section bound
+        d = np.maximum(dist, r_R + r_S)
         I = np.empty((links.n_links, 3))
         Pc = self.powers(nodes, B)
         I[cs_] = Pc[cluster_index(links.source[cs_])] / (4 * np.pi)
