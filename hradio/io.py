@@ -26,6 +26,9 @@ def atomic_path(path, suffix: str | None = None):
     os.close(fd)
     try:
         yield tmp
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600 files; give outputs the usual mode
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
