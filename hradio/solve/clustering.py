@@ -199,7 +199,7 @@ class Clustering:
         return H
 
     # ---------------------------------------------------------------- refinement
-    def refine(self, nodes, B, reflectance_max, *, eps, total_power):
+    def refine(self, nodes, B, reflectance_max, *, eps, total_power, max_new: int | None = None):
         """One pass: open the cluster links that must or should be opened. Returns the new
         element <- element pairs (receiver, source) for the element-link evaluator, and whether
         anything changed."""
@@ -221,6 +221,17 @@ class Clustering:
         aproj = self._aproj(L, w, cr, nodes)
         err = rho * Phi_open.max(axis=1) * aproj * ((r_R + r_S) / d + u)
         open_ = ~admissible | (err > eps * total_power)
+        if max_new is not None:  # the link budget: open only the worst links it still allows
+            counts = self.ct.child_ptr[1:] - self.ct.child_ptr[:-1]
+            end = np.where(L.receiver < 0, L.receiver, L.source)
+            fan = counts[cluster_index(np.minimum(end, -1))].astype(np.float64)
+            fan = np.where(self_link, fan**2, fan)
+            priority = np.where(open_, np.where(admissible, err, np.inf), -1.0)
+            order = np.argsort(-priority, kind="stable")
+            allowed = order[np.cumsum(fan[order]) <= max(max_new, 0)]
+            keep_open = np.zeros_like(open_)
+            keep_open[allowed] = True
+            open_ &= keep_open
         if not open_.any():
             return np.zeros(0, np.int64), np.zeros(0, np.int64), False
         sel = L.select(open_)

@@ -127,6 +127,9 @@ def _initial_links(h: _Hierarchy, visibility, n_rays, scale):
 LINKS_PER_PATCH_AT_1E3 = 190.0
 #: Bytes per link during refinement (arrays plus the evaluation temporaries), measured.
 BYTES_PER_LINK = 700.0
+#: Default memory the links may use: half the free memory, at most this (4 GiB), so that large
+#: scenes stay within about 8 GiB in all on a workstation.
+DEFAULT_MEMORY_LIMIT = 4 << 30
 
 
 def estimate(scene: Scene, *, eps: float = DEFAULT_EPS, clustering: bool | None = None) -> dict:
@@ -192,7 +195,8 @@ def solve_hierarchical(
         then completed with the links made so far and ``status`` is ``"budget"``. Default: as
         many as ``memory_limit`` holds at ``BYTES_PER_LINK`` each.
     memory_limit : int, optional
-        Bytes the solve may use; default half the available memory. Sets the default link
+        Bytes the links may use; default half the available memory, at most
+        ``DEFAULT_MEMORY_LIMIT`` (4 GiB). Sets the default link
         budget, so a large scene stops refining gracefully instead of exhausting memory.
     callback : callable, optional
         ``callback(SolverState)`` after each sweep; return True to stop.
@@ -214,7 +218,7 @@ def solve_hierarchical(
     if link_budget is None:
         from .dense import available_memory
 
-        limit = memory_limit if memory_limit is not None else available_memory() // 2
+        limit = memory_limit if memory_limit is not None else min(available_memory() // 2, DEFAULT_MEMORY_LIMIT)
         link_budget = max(1000, int(limit / BYTES_PER_LINK))
     seconds = {"initial_links": 0.0, "refine": 0.0, "links": 0.0, "solve": 0.0}
     t_start = time.perf_counter()
@@ -278,7 +282,7 @@ def solve_hierarchical(
             if cl is not None:  # open cluster links; element pairs join the element links
                 t1 = time.perf_counter()
                 er, es, cl_changed = cl.refine(h.nodes, h.B, h.nodes.reflectance.max(axis=1), eps=eps,
-                                               total_power=total_power)
+                                               total_power=total_power, max_new=link_budget - n_all_links())
                 if er.size:
                     new = evaluate_links(er, es, h.nodes.vertices, h.nodes.normals, visibility, n_rays=n_rays,
                                          stream_offset=streams, near_rtol=LINK_NEAR_RTOL)
