@@ -105,11 +105,17 @@ def _render(args):
             if args.clustering != "auto":
                 options["clustering"] = args.clustering == "on"
             setting = ", ".join(f"{k} {v:.4g}" for k, v in options.items() if k in ("eps", "min_area")) or "defaults"
-            from hradio.solve.hierarchical import estimate
+            import importlib
 
-            est = estimate(scene, **{k: v for k, v in options.items() if k in ("eps", "clustering")})
+            hier = importlib.import_module("hradio.solve.hierarchical")
+            from hradio.solve.dense import available_memory
+
+            est = hier.estimate(scene, **{k: v for k, v in options.items() if k in ("eps", "clustering")})
+            budget = options.get("link_budget") or int(
+                min(available_memory() // 2, hier.DEFAULT_MEMORY_LIMIT) / hier.BYTES_PER_LINK)
             print(f"{src}: estimate for this solve: {est['patches']} patches, about {est['links']:.3g} links, "
-                  f"{est['memory_gib']:.2g} GiB (a rough model; use --link-budget to cap it)", file=sys.stderr)
+                  f"{est['memory_gib']:.2g} GiB (a rough model); the link budget is {budget:.3g} links "
+                  f"(--link-budget to change it)", file=sys.stderr)
         print(f"{src}: {scene.n_triangles} triangles, {len(scene.shapes)} shapes; {args.method} ({setting})",
               file=sys.stderr)
         solution = hradio.solve(scene, method=args.method, **options)
