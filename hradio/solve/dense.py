@@ -25,7 +25,7 @@ import numpy as np
 from ..errors import MemoryBudgetError
 from ..hierarchy import uniform_elements
 from ..scene import Scene
-from .state import SolverState, relative_change
+from .state import SolverState, check_stopping, relative_change
 
 #: Pairs handled per batch while building F (bounds temporary memory to a few hundred MB).
 PAIR_BATCH = 1 << 21
@@ -204,10 +204,7 @@ def solve_dense(
     from ..solution import Solution
     from ..visibility import Visibility
 
-    if int(max_iterations) < 1:
-        raise ValueError(f"max_iterations must be >= 1, got {max_iterations!r}")
-    if not rtol > 0:
-        raise ValueError(f"rtol must be > 0, got {rtol!r}")
+    check_stopping(rtol, max_iterations)
     t0 = time.perf_counter()
     patches, tree, leaves, elements = uniform_elements(scene, max_edge=max_edge)
     n = elements.n_elements

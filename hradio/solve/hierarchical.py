@@ -31,7 +31,7 @@ from ..links import Links, evaluate_links
 from ..mesh import Elements, make_elements, patches_of
 from ..refine import get_oracle
 from ..scene import Scene
-from .state import SolverState, relative_change
+from .state import SolverState, check_stopping, relative_change
 
 #: Default minimum element area, as a fraction of the total area of all patches.
 MIN_AREA_FRACTION = 1e-5
@@ -210,10 +210,7 @@ def solve_hierarchical(
 
     if not eps > 0:
         raise ValueError(f"eps must be > 0, got {eps!r}")
-    if int(max_iterations) < 1:
-        raise ValueError(f"max_iterations must be >= 1, got {max_iterations!r}")
-    if not rtol > 0:
-        raise ValueError(f"rtol must be > 0, got {rtol!r}")
+    check_stopping(rtol, max_iterations)
     oracle_fn = get_oracle(oracle)
     if link_budget is None:
         from .dense import available_memory

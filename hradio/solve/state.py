@@ -28,3 +28,11 @@ def relative_change(new: np.ndarray, old: np.ndarray) -> float:
     if scale == 0.0:
         return 0.0
     return float(np.max(np.abs(new - old))) / scale
+
+
+def check_stopping(rtol, max_iterations) -> None:
+    """Validate the stopping options every solver takes."""
+    if int(max_iterations) < 1:
+        raise ValueError(f"max_iterations must be >= 1, got {max_iterations!r}")
+    if not rtol > 0:
+        raise ValueError(f"rtol must be > 0, got {rtol!r}")
