@@ -130,7 +130,7 @@ def _render(args):
     sensors = _sensor_list(args.sensor, len(solution.sensors))
     for k in sensors:
         t = time.perf_counter()
-        image = solution.render(k, mode=args.mode, spp=args.spp)
+        image = solution.render(k, mode=args.mode, spp=args.spp, progress=not args.quiet)
         timings[f"render sensor {k}"] = time.perf_counter() - t
         path = out if len(sensors) == 1 else out.with_name(f"{out.stem}_{k}{out.suffix}")
         hradio.write_exr(path, image)

@@ -105,8 +105,15 @@ def _cell_of_point_dr(b1, b2, m):
     return mi.Int32(i), mi.Int32(j), dr.select(down, mi.Int32(1), mi.Int32(0)), (w0, w1, w2)
 
 
-def render_solution(solution, sensor, *, mode: str = "smooth", spp: int = 4, seed: int = 0) -> np.ndarray:
-    """(H, W, 3) float32 radiance image of ``solution`` seen by Mitsuba ``sensor``."""
+#: Samples per pixel of one render pass (a progress bar advances once per pass).
+PASS_SPP = 16
+
+
+def render_solution(solution, sensor, *, mode: str = "smooth", spp: int = 4, seed: int = 0,
+                    progress: bool = False) -> np.ndarray:
+    """(H, W, 3) float32 radiance image of ``solution`` seen by Mitsuba ``sensor``, rendered in
+    passes of at most PASS_SPP samples per pixel (seeds ``seed``, ``seed + 1``, ...) whose
+    spp-weighted mean is the image; with ``progress`` a bar counts the passes."""
     import drjit as dr
     import mitsuba as mi
 
@@ -118,10 +125,17 @@ def render_solution(solution, sensor, *, mode: str = "smooth", spp: int = 4, see
     _register()
     integrator = mi.load_dict({"type": "hradio_radiosity"})
     integrator.data = solution._render_data(smooth=(mode == "smooth"))
-    image = mi.render(solution._ray_scene(), sensor=sensor, integrator=integrator, spp=int(spp), seed=int(seed))
-    out = np.array(image, dtype=np.float32)
+    from tqdm import tqdm
+
+    spp = int(spp)
+    passes = [min(PASS_SPP, spp - s) for s in range(0, spp, PASS_SPP)]
+    acc = None
+    for k, n in enumerate(tqdm(passes, desc="render", disable=not progress, leave=False, unit="pass")):
+        image = np.array(mi.render(solution._ray_scene(), sensor=sensor, integrator=integrator, spp=n,
+                                   seed=int(seed) + k), dtype=np.float64)
+        acc = image * n if acc is None else acc + image * n
     dr.sync_thread()
-    return out[..., :3]
+    return (acc / spp).astype(np.float32)[..., :3]
 
 
 def render_data(scene_vertices, tree, leaves, patches, n_triangles, radiosity, corner_values, *, smooth):

@@ -182,14 +182,16 @@ class Solution:
             self._mi_ray_scene = build_ray_scene(self.scene.vertices)
         return self._mi_ray_scene
 
-    def render(self, sensor=0, *, mode: str = "smooth", spp: int = 4, seed: int = 0) -> np.ndarray:
+    def render(self, sensor=0, *, mode: str = "smooth", spp: int = 4, seed: int = 0,
+               progress: bool = False) -> np.ndarray:
         """Radiance image L = B / pi, (H, W, 3) float32 [W/(m^2 sr)], through ``sensor`` (index
         into the scene's sensors, or a Mitsuba sensor). ``mode``: ``"smooth"`` (interpolated
         vertex radiosity, crack-free across levels) or ``"flat"`` (one value per element).
-        ``spp``: samples per pixel, filtered with the sensor's own pixel filter."""
+        ``spp``: samples per pixel, filtered with the sensor's own pixel filter; ``progress``:
+        a progress bar over the render passes."""
         from .render import render_solution
 
-        return render_solution(self, self._sensor(sensor), mode=mode, spp=spp, seed=seed)
+        return render_solution(self, self._sensor(sensor), mode=mode, spp=spp, seed=seed, progress=progress)
 
     # ------------------------------------------------------------------ files
     def save(self, path) -> None:
