@@ -18,6 +18,8 @@ import sys
 import time
 import warnings
 
+#: Importer warnings printed by `hradio render` (all of them: `hradio info`).
+MAX_WARNINGS_SHOWN = 10
 #: Elements the CLI aims for when no --max-edge is given (dense solver).
 DEFAULT_ELEMENT_BUDGET = 3000
 
@@ -84,8 +86,11 @@ def _render(args):
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", hradio.HradioWarning)
             scene = hradio.load_scene(src)
-        for w in caught:
+        for w in caught[:MAX_WARNINGS_SHOWN]:
             print(f"warning: {w.message}", file=sys.stderr)
+        if len(caught) > MAX_WARNINGS_SHOWN:
+            print(f"warning: ... and {len(caught) - MAX_WARNINGS_SHOWN} more; `hradio info {src}` lists them all",
+                  file=sys.stderr)
         timings["import"] = time.perf_counter() - t0
         options = {"rtol": args.rtol, "progress": not args.quiet}
         if args.method == "dense":
