@@ -20,6 +20,8 @@ import dataclasses
 
 import numpy as np
 
+from .segments import segment_arange
+
 #: A cluster with at most this many patches is a leaf cluster.
 LEAF_SIZE = 8
 _BITS = 21
@@ -69,7 +71,7 @@ class ClusterTree:
         counts = self.child_ptr[clusters + 1] - self.child_ptr[clusters]
         owner = np.repeat(np.arange(len(clusters)), counts)
         first = np.repeat(self.child_ptr[clusters], counts)
-        pos = first + (np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts))
+        pos = first + segment_arange(counts)
         return owner, self.child_ids[pos]
 
     def projected_area(self, clusters: np.ndarray, direction: np.ndarray) -> np.ndarray:
@@ -101,7 +103,7 @@ def build_clusters(vertices: np.ndarray, areas: np.ndarray, normals: np.ndarray,
         # split every frontier range at changes of the code prefix
         lens = f_stop - f_start
         owner = np.repeat(np.arange(len(frontier)), lens)
-        pos = np.repeat(f_start, lens) + (np.arange(lens.sum()) - np.repeat(np.cumsum(lens) - lens, lens))
+        pos = np.repeat(f_start, lens) + segment_arange(lens)
         prefix = codes[pos] >> shift
         new_seg = np.r_[True, (prefix[1:] != prefix[:-1]) | (owner[1:] != owner[:-1])]
         seg_start = pos[new_seg]
@@ -130,7 +132,7 @@ def build_clusters(vertices: np.ndarray, areas: np.ndarray, normals: np.ndarray,
     leaf_ids = np.nonzero(leaf)[0]
     lens = stop[leaf_ids] - start[leaf_ids]
     p_owner = np.repeat(leaf_ids, lens)
-    p_pos = np.repeat(start[leaf_ids], lens) + (np.arange(lens.sum()) - np.repeat(np.cumsum(lens) - lens, lens))
+    p_pos = np.repeat(start[leaf_ids], lens) + segment_arange(lens)
     owners = np.concatenate([parent[sub], p_owner])
     kids = np.concatenate([-(sub + 1), order[p_pos]])
     srt = np.argsort(owners, kind="stable")

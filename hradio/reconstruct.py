@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .segments import segment_arange
+
 #: Elements whose normals differ by more than this meet at a crease and are not averaged.
 DEFAULT_CREASE_ANGLE_DEG = 30.0
 #: Welding tolerance relative to the scene's bounding-box diagonal.
@@ -71,7 +73,7 @@ def vertex_radiosity(
     size_of = np.repeat(sizes, sizes)
     start_of = np.repeat(starts, sizes)
     me = np.repeat(np.arange(len(sv)), size_of)  # position in sorted order
-    partner = np.repeat(start_of, size_of) + (np.arange(len(me)) - np.repeat(np.cumsum(size_of) - size_of, size_of))
+    partner = np.repeat(start_of, size_of) + segment_arange(size_of)
     a_el = el[order[me]]
     b_el = el[order[partner]]
     agree = np.einsum("ij,ij->i", normals[a_el], normals[b_el]) >= cos_crease
@@ -121,7 +123,7 @@ def _anchor_tvertices(corners, normals, group, level, corner_val, vertex_keys, v
             qi = np.nonzero(hit)[0]
             counts = hi[qi] - lo[qi]
             q_rep = np.repeat(qi, counts)
-            c_idx = order[np.repeat(lo[qi], counts) + (np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts))]
+            c_idx = order[np.repeat(lo[qi], counts) + segment_arange(counts)]
             src_el = rows[q_rep // len(fr)]
             t = fr[q_rep % len(fr)][:, None]
             same = np.einsum("ij,ij->i", normals[el_of_corner[c_idx]], normals[src_el]) >= cos_crease

@@ -41,6 +41,7 @@ import dataclasses
 import numpy as np
 
 from ..clusters import ClusterTree
+from ..segments import segment_arange
 
 #: A cluster link is kept only if the centres are farther apart than this times r_R + r_S.
 ADMISSIBILITY = 1.5
@@ -67,9 +68,8 @@ class ClusterLinks:
 class Clustering:
     """Cluster tree + cluster links of one solve (see the module docstring)."""
 
-    def __init__(self, ct: ClusterTree, node_geometry, n_patches: int, visibility, n_rays: int, seed: int):
+    def __init__(self, ct: ClusterTree, n_patches: int, visibility, n_rays: int, seed: int):
         self.ct = ct
-        self.geo = node_geometry  # callable -> (Elements of all element nodes)
         self.n_patches = n_patches
         self.visibility = visibility
         self.n_rays = int(n_rays)
@@ -206,18 +206,15 @@ class Clustering:
         L = self.links
         if L.n_links == 0:
             return np.zeros(0, np.int64), np.zeros(0, np.int64), False
-        Phi, w, d, cr, r_R, a_R, r_S = self._transfer(L, nodes, B)
-        cs_ = L.source < 0
+        # the flux each link would carry if fully visible: its error counts even when the rays
+        # found it hidden (H = 0)
+        Phi_open, w, d, cr, r_R, a_R, r_S = self._transfer(
+            ClusterLinks(L.receiver, L.source, np.ones(L.n_links)), nodes, B)
         self_link = L.receiver == L.source
         admissible = (d > ADMISSIBILITY * (r_R + r_S)) & ~self_link
         rho = np.where(cr, 1.0, reflectance_max[np.maximum(L.receiver, 0)])
         partial = (L.visibility > 0) & (L.visibility < 1)
         u = np.where(partial, 1.0, 1.0 / (self.n_rays + 2.0))
-        # the error of an unseen (H = 0) link: what it would carry if visible
-        Phi_open = np.where(L.visibility[:, None] > 0, Phi / np.maximum(L.visibility, 1e-30)[:, None], 0.0)
-        if (L.visibility == 0).any():
-            Phi_open = np.where(L.visibility[:, None] > 0, Phi_open,
-                                self._transfer(ClusterLinks(L.receiver, L.source, np.ones(L.n_links)), nodes, B)[0])
         aproj = self._aproj(L, w, cr, nodes)
         err = rho * Phi_open.max(axis=1) * aproj * ((r_R + r_S) / d + u)
         open_ = ~admissible | (err > eps * total_power)
@@ -252,7 +249,7 @@ class Clustering:
             start = np.cumsum(counts) - counts
             pair_counts = counts**2
             grp = np.repeat(np.arange(len(ci)), pair_counts)
-            local = np.arange(pair_counts.sum()) - np.repeat(np.cumsum(pair_counts) - pair_counts, pair_counts)
+            local = segment_arange(pair_counts)
             a = kid[start[grp] + local // counts[grp]]
             b = kid[start[grp] + local % counts[grp]]
             ok = (a != b) | (a < 0)

@@ -25,6 +25,7 @@ import numpy as np
 from ..errors import MemoryBudgetError
 from ..hierarchy import uniform_elements
 from ..scene import Scene
+from ..segments import segment_arange
 from .state import SolverState, check_stopping, relative_change
 
 #: Pairs handled per batch while building F (bounds temporary memory to a few hundred MB).
@@ -88,8 +89,7 @@ def _pairs(r0: int, r1: int, n: int):
     rows = np.arange(r0, r1, dtype=np.int64)
     counts = n - 1 - rows
     i = np.repeat(rows, counts)
-    start = np.cumsum(counts) - counts
-    j = i + 1 + (np.arange(counts.sum(), dtype=np.int64) - np.repeat(start, counts))
+    j = i + 1 + segment_arange(counts)
     return i, j
 
 

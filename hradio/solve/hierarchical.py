@@ -63,8 +63,9 @@ class _Hierarchy:
         self.B = self.nodes.emission.copy()
         self.spread = np.zeros_like(self.B)
 
-    def split(self, nodes: np.ndarray) -> np.ndarray:
-        """Children (k, 4) of ``nodes``, splitting those that are still leaves."""
+    def split(self, nodes: np.ndarray) -> None:
+        """Split those of ``nodes`` that are still leaves (their children are then
+        ``tree.first_child[node] + 0..3``)."""
         nodes = np.unique(nodes)
         fresh = nodes[self.tree.first_child[nodes] < 0]
         if fresh.size:
@@ -76,7 +77,6 @@ class _Hierarchy:
             self.nodes = _concat_elements(self.nodes, geo)
             self.B = np.concatenate([self.B, self.B[t.parent[new]]])
             self.spread = np.concatenate([self.spread, np.zeros((len(new), 3))])
-        return self.tree.first_child[nodes][:, None] + np.arange(4)[None, :], nodes
 
     def sweep(self, links: Links, extra: np.ndarray | None = None) -> np.ndarray:
         """One Jacobi sweep of gather + push-pull; returns the new B of every node. ``extra``:
@@ -232,7 +232,7 @@ def solve_hierarchical(
 
         roots = np.arange(h.patches.n_patches)
         cl = Clustering(build_clusters(h.nodes.vertices[roots], h.nodes.areas[roots], h.nodes.normals[roots]),
-                        None, h.patches.n_patches, visibility, n_rays, seed)
+                        h.patches.n_patches, visibility, n_rays, seed)
         links = Links.empty()
         n_initial = 1
     else:
@@ -304,8 +304,8 @@ def solve_hierarchical(
                 continue
             sel = links.select(refine)
             by_rcv = split_rcv[refine]
-            kids_r, nodes_r = h.split(sel.receiver[by_rcv])
-            kids_s, nodes_s = h.split(sel.source[~by_rcv])
+            h.split(sel.receiver[by_rcv])
+            h.split(sel.source[~by_rcv])
             # children replace a refined link's split end: 4 links each
             cr = h.tree.first_child[sel.receiver[by_rcv]][:, None] + np.arange(4)
             rcv_a = cr.ravel()
