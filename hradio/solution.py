@@ -45,6 +45,10 @@ class Solution:
         One sentence saying how the solve ended.
     method : str
         ``"dense"`` or ``"hierarchical"``.
+    exposure : (n_elements,) float64 or None
+        Fraction of each element's area outside the scene's solids (:mod:`hradio.exposure`);
+        None means 1 everywhere (the dense solver). ``radiosity`` is the mean over the whole
+        element; :attr:`exposed_radiosity` the mean over its exposed part, what a camera sees.
     """
 
     scene: Scene
@@ -59,8 +63,19 @@ class Solution:
     method: str
     options: dict = dataclasses.field(default_factory=dict)
     sensor_descriptions: list | None = None
+    exposure: np.ndarray | None = None
 
     # ------------------------------------------------------------------ element arrays
+    @property
+    def exposed_radiosity(self) -> np.ndarray:
+        """(n_elements, 3) radiosity of the exposed part of each element, E + (B - E) / e
+        (B where e = 0 or where the solution has no exposure): what renders show."""
+        if self.exposure is None:
+            return self.radiosity
+        e = np.asarray(self.exposure, dtype=np.float64)[:, None]
+        E = self.elements.emission
+        return np.where(e > 0, E + (self.radiosity - E) / np.where(e > 0, e, 1.0), self.radiosity)
+
     @property
     def n_elements(self) -> int:
         return self.elements.n_elements
@@ -163,7 +178,7 @@ class Solution:
         corners = barycentric_to_world(self.scene.vertices[el.triangle], el.bary)
         group = np.stack([self.scene.shape_index[el.triangle], el.side], axis=1)
         return vertex_radiosity(
-            corners, el.normals, el.areas, group, el.level, self.radiosity,
+            corners, el.normals, el.areas, group, el.level, self.exposed_radiosity,
             scale=self.scene.scale,
             crease_angle_deg=DEFAULT_CREASE_ANGLE_DEG if crease_angle_deg is None else crease_angle_deg,
         )
@@ -173,7 +188,7 @@ class Solution:
 
         corner = self.corner_radiosity() if smooth else None
         return render_data(self.scene.vertices, self.tree, self.leaves, self.patches,
-                           self.scene.n_triangles, self.radiosity, corner, smooth=smooth)
+                           self.scene.n_triangles, self.exposed_radiosity, corner, smooth=smooth)
 
     def _ray_scene(self):
         if getattr(self, "_mi_ray_scene", None) is None:
@@ -230,6 +245,8 @@ class Solution:
             "leaves": self.leaves, "radiosity": self.radiosity,
             "element_reflectance": self.elements.reflectance,
         }
+        if self.exposure is not None:
+            arrays["exposure"] = np.asarray(self.exposure, dtype=np.float64)
         path = pathlib.Path(path)
         if path.suffix != ".npz":
             raise ValueError(f"{path}: solutions are saved as .npz files")
@@ -251,7 +268,7 @@ class Solution:
             cv[back, 1], cv[back, 2] = cv[back, 2].copy(), cv[back, 1].copy()
             values = cv.reshape(-1, 3)
         else:
-            values = np.repeat(self.radiosity, 3, axis=0)
+            values = np.repeat(self.exposed_radiosity, 3, axis=0)
         write_ply(path, verts, faces, values, exposure=exposure)
 
 
@@ -296,4 +313,4 @@ def load_solution(path) -> Solution:
     return Solution(scene=scene, patches=patches, tree=tree, leaves=leaves, elements=elements,
                     radiosity=z["radiosity"], stats=meta["stats"], status=meta["status"],
                     message=meta["message"], method=meta["method"], options=meta["options"],
-                    sensor_descriptions=sensors)
+                    sensor_descriptions=sensors, exposure=z["exposure"] if "exposure" in z.files else None)

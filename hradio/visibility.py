@@ -157,9 +157,18 @@ class Visibility:
             flat = mi.Float(np.ascontiguousarray(v, dtype=np.float32).reshape(-1))
             return [dr.gather(mi.Point3f, flat, idx * 3 + c) for c in range(3)]
 
-        def sample(c, rng):
-            u1 = rng.next_float32()
-            u2 = rng.next_float32()
+        # stratified points: ray k of a pair takes cell k of a gx x gy grid on the receiver's
+        # unit square and cell pi(k) of a gy x gx grid on the source's, pi(k) = (k + shift) mod n
+        # with a per-pair shift (padded stratification; the sqrt warp below keeps cells equal
+        # in area on the triangle)
+        gx = max(g for g in range(1, int(n_rays**0.5) + 1) if n_rays % g == 0)
+        gy = n_rays // gx
+        shift = (mi.UInt32(stream & 0xFFFFFFFF) * 2654435761 + self.seed * 40503) % n_rays
+        sub_s = (sub + shift) % n_rays
+
+        def sample(c, rng, cell, nx, ny):
+            u1 = (mi.Float(cell // ny) + rng.next_float32()) / nx
+            u2 = (mi.Float(cell % ny) + rng.next_float32()) / ny
             su = dr.sqrt(u1)
             b0 = 1 - su
             b1 = u2 * su
@@ -169,8 +178,8 @@ class Visibility:
             return dr.normalize(dr.cross(c[1] - c[0], c[2] - c[0]))
 
         rc, sc = corners(rv), corners(sv)
-        p = sample(rc, rng)
-        q = sample(sc, rng)
+        p = sample(rc, rng, sub, gx, gy)
+        q = sample(sc, rng, sub_s, gy, gx)
         n_p, n_q = normal(rc), normal(sc)
         vis = self.visible_dr(p, n_p, q, n_q)
         d = q - p

@@ -139,8 +139,10 @@ class Clustering:
         cs = np.concatenate([np.zeros((1, 3)), np.cumsum(P_patch[self.ct.order], axis=0)])
         return cs[self.ct.stop] - cs[self.ct.start]
 
-    def _transfer(self, links: ClusterLinks, nodes, B):
-        """Flux density Phi (n, 3), direction w (n, 3), receiver flags and geometry."""
+    def _transfer(self, links: ClusterLinks, nodes, B, Bx=None):
+        """Flux density Phi (n, 3), direction w (n, 3), receiver flags and geometry. A cluster
+        source radiates its power (from the area-mean ``B``), an element source its exposed
+        radiosity ``Bx`` (default ``B``; see :mod:`hradio.exposure`)."""
         cr, c_R, r_R, a_R = self._ends(links.receiver, nodes)
         cs_, c_S, r_S, a_S = self._ends(links.source, nodes)
         dv = c_S - c_R
@@ -155,7 +157,7 @@ class Clustering:
         I[cs_] = Pc[cluster_index(links.source[cs_])] / (4 * np.pi)
         e = links.source[~cs_]
         cos_s = np.maximum(-np.einsum("ij,ij->i", nodes.normals[e], w[~cs_]), 0.0)
-        I[~cs_] = B[e] * (nodes.areas[e] * cos_s / np.pi)[:, None]
+        I[~cs_] = (B if Bx is None else Bx)[e] * (nodes.areas[e] * cos_s / np.pi)[:, None]
         Phi = links.visibility[:, None] * I / (d * d)[:, None]
         return Phi, w, d, cr, r_R, a_R, r_S
 
@@ -166,13 +168,16 @@ class Clustering:
         a[~cr] = nodes.areas[e] * np.maximum(np.einsum("ij,ij->i", nodes.normals[e], w[~cr]), 0.0)
         return a
 
-    def gather(self, nodes, B, n_nodes):
-        """Irradiance H (n_nodes, 3) that the cluster links deliver to element nodes."""
+    def gather(self, nodes, B, n_nodes, *, Bx=None, exposure=None):
+        """Irradiance H (n_nodes, 3) that the cluster links deliver to element nodes (``B`` the
+        area-mean and ``Bx`` the exposed radiosity of every node, see :meth:`_transfer`). A cluster
+        receiver hands each of its patches the irradiance of an exposed surface of its
+        orientation, times the patch's ``exposure`` (its area mean; default 1)."""
         H = np.zeros((n_nodes, 3))
         L = self.links
         if L.n_links == 0:
             return H
-        Phi, w, d, cr, r_R, a_R, _ = self._transfer(L, nodes, B)
+        Phi, w, d, cr, r_R, a_R, _ = self._transfer(L, nodes, B, Bx)
         e = L.receiver[~cr]
         cosr = np.maximum(np.einsum("ij,ij->i", nodes.normals[e], w[~cr]), 0.0)
         for c in range(3):
@@ -195,11 +200,14 @@ class Clustering:
                 c1[idx] += c1[self.ct.parent[idx]]
             pc = self.patch_cluster
             n_p = nodes.normals[: self.n_patches]
-            H[: self.n_patches] += np.maximum(c0[pc] + np.einsum("pca,pa->pc", c1[pc], n_p), 0.0)
+            Hp = np.maximum(c0[pc] + np.einsum("pca,pa->pc", c1[pc], n_p), 0.0)
+            if exposure is not None:
+                Hp *= exposure[: self.n_patches, None]
+            H[: self.n_patches] += Hp
         return H
 
     # ---------------------------------------------------------------- refinement
-    def refine(self, nodes, B, reflectance_max, *, eps, total_power, max_new: int | None = None):
+    def refine(self, nodes, B, reflectance_max, *, eps, total_power, max_new: int | None = None, Bx=None):
         """One pass: open the cluster links that must or should be opened. Returns the new
         element <- element pairs (receiver, source) for the element-link evaluator, and whether
         anything changed."""
@@ -209,7 +217,7 @@ class Clustering:
         # the flux each link would carry if fully visible: its error counts even when the rays
         # found it hidden (H = 0)
         Phi_open, w, d, cr, r_R, a_R, r_S = self._transfer(
-            ClusterLinks(L.receiver, L.source, np.ones(L.n_links)), nodes, B)
+            ClusterLinks(L.receiver, L.source, np.ones(L.n_links)), nodes, B, Bx)
         self_link = L.receiver == L.source
         admissible = (d > ADMISSIBILITY * (r_R + r_S)) & ~self_link
         rho = np.where(cr, 1.0, reflectance_max[np.maximum(L.receiver, 0)])

@@ -53,15 +53,30 @@ def _concat_elements(a: Elements, b: Elements) -> Elements:
 
 
 class _Hierarchy:
-    """Tree + per-node geometry + radiosity, grown by refinement."""
+    """Tree + per-node geometry + radiosity, grown by refinement.
 
-    def __init__(self, scene: Scene):
+    ``B`` is each node's area-mean radiosity; ``Bx`` its *exposed* radiosity, the mean over the
+    part outside solids (:mod:`hradio.exposure`), which is what links transport from a source;
+    ``exposure`` the node's exposed area fraction and ``push_weight`` the share w_c of its
+    parent's gathered irradiance that a node receives (1 for roots and where exposure is off).
+    """
+
+    def __init__(self, scene: Scene, exposure=None):
         self.scene = scene
         self.patches = patches_of(scene)
         self.tree = ElementTree.roots(self.patches.n_patches)
         self.nodes = make_elements(scene, self.patches, self.tree.patch, self.tree.level, self.tree.cell)
+        self.exposure_sampler = exposure
+        self.exposure = self._exposure(np.arange(self.tree.n_nodes))
+        self.push_weight = np.ones(self.tree.n_nodes)
         self.B = self.nodes.emission.copy()
+        self.Bx = self.B.copy()
         self.spread = np.zeros_like(self.B)
+
+    def _exposure(self, ids):
+        if self.exposure_sampler is None:
+            return np.ones(len(ids))
+        return self.exposure_sampler(self.nodes.vertices[ids], self.nodes.normals[ids], ids)
 
     def split(self, nodes: np.ndarray) -> None:
         """Split those of ``nodes`` that are still leaves (their children are then
@@ -75,36 +90,54 @@ class _Hierarchy:
             new = np.arange(start, t.n_nodes)
             geo = make_elements(self.scene, self.patches, t.patch[new], t.level[new], t.cell[new])
             self.nodes = _concat_elements(self.nodes, geo)
+            e = self._exposure(new)
+            # w_c = e_c A_p / sum_k A_k e_k over the four equal-area siblings (1 if all buried)
+            total = np.bincount(t.parent[new] , weights=e, minlength=t.n_nodes)[t.parent[new]]
+            w = np.where(total > 0, 4.0 * e / np.where(total > 0, total, 1.0), 1.0)
+            self.exposure = np.concatenate([self.exposure, e])
+            self.push_weight = np.concatenate([self.push_weight, w])
             self.B = np.concatenate([self.B, self.B[t.parent[new]]])
+            self.Bx = np.concatenate([self.Bx, self.Bx[t.parent[new]]])
             self.spread = np.concatenate([self.spread, np.zeros((len(new), 3))])
 
-    def sweep(self, links: Links, extra: np.ndarray | None = None) -> np.ndarray:
-        """One Jacobi sweep of gather + push-pull; returns the new B of every node. ``extra``:
-        irradiance (n_nodes, 3) gathered elsewhere (cluster links)."""
+    def sweep(self, links: Links, extra: np.ndarray | None = None):
+        """One Jacobi sweep of gather + push-pull; returns the new (B, Bx) of every node.
+        ``extra``: irradiance (n_nodes, 3) gathered elsewhere (cluster links)."""
         t = self.tree
         n = t.n_nodes
         H = np.zeros((n, 3)) if extra is None else extra.copy()
         for c in range(3):  # colour channels
-            H[:, c] += np.bincount(links.receiver, weights=links.form_factor * self.B[links.source, c], minlength=n)
+            H[:, c] += np.bincount(links.receiver, weights=links.form_factor * self.Bx[links.source, c], minlength=n)
         levels = [np.nonzero(t.level == L)[0] for L in range(t.max_level + 1)]
-        for L in range(1, len(levels)):  # push: a node receives what its ancestors gathered
+        for L in range(1, len(levels)):  # push: a node receives its share of what its ancestors gathered
             idx = levels[L]
-            H[idx] += H[t.parent[idx]]
+            H[idx] += self.push_weight[idx, None] * H[t.parent[idx]]
         leaf = t.first_child < 0
+        e = self.exposure
+        E, rho = self.nodes.emission, self.nodes.reflectance
         B = np.zeros((n, 3))
-        B[leaf] = self.nodes.emission[leaf] + self.nodes.reflectance[leaf] * H[leaf]
-        lo = np.where(leaf[:, None], B, np.inf)
-        hi = np.where(leaf[:, None], B, -np.inf)
+        Bx = np.zeros((n, 3))
+        B[leaf] = E[leaf] + rho[leaf] * H[leaf]
+        el = e[leaf, None]
+        Bx[leaf] = E[leaf] + rho[leaf] * H[leaf] / np.where(el > 0, el, 1.0)
+        seen = leaf & (e > 0)  # the spread of what a source shows: its exposed leaves
+        lo = np.where(seen[:, None], Bx, np.inf)
+        hi = np.where(seen[:, None], Bx, -np.inf)
         A = self.nodes.areas
-        for L in range(len(levels) - 1, 0, -1):  # pull: area-weighted mean of the children
+        W = np.where(leaf, A * e, 0.0)  # exposed area of each node's leaves
+        for L in range(len(levels) - 1, 0, -1):  # pull: the children of level L-1's nodes are done
             idx = levels[L]
             par = t.parent[idx]
+            up = np.unique(par)
+            W[up] = np.bincount(par, weights=W[idx], minlength=n)[up]
             for c in range(3):
-                B[:, c] += np.bincount(par, weights=A[idx] * B[idx, c], minlength=n) / np.where(A > 0, A, 1.0) * (~leaf)
+                B[up, c] = np.bincount(par, weights=A[idx] * B[idx, c], minlength=n)[up] / np.where(A[up] > 0, A[up], 1.0)
+                sx = np.bincount(par, weights=W[idx] * Bx[idx, c], minlength=n)[up]
+                Bx[up, c] = np.where(W[up] > 0, sx / np.where(W[up] > 0, W[up], 1.0), B[up, c])
             np.minimum.at(lo, par, lo[idx])
             np.maximum.at(hi, par, hi[idx])
-        self.spread = hi - lo
-        return B
+        self.spread = np.where(np.isfinite(hi - lo), hi - lo, 0.0)
+        return B, Bx
 
 
 def _initial_links(h: _Hierarchy, visibility, n_rays, scale):
@@ -158,6 +191,7 @@ def solve_hierarchical(
     seed: int = 0,
     oracle: str = "bf",
     clustering: bool | None = None,
+    exposure: bool = True,
     link_budget: int | None = None,
     memory_limit: int | None = None,
     callback=None,
@@ -190,6 +224,11 @@ def solve_hierarchical(
         (:mod:`hradio.solve.clustering`; Smits et al. 1994, Sillion 1995) instead of linking
         every facing pair of patches (k^2 links). Default: on for scenes of more than
         ``CLUSTER_MIN_PATCHES`` patches.
+    exposure : bool
+        Weigh the push-down and the sources by each element's exposed area fraction
+        (:mod:`hradio.exposure`), so that surfaces buried inside solids (a floor under a box)
+        stay dark and their share of the light lands on the exposed part (default True;
+        ``EXPOSURE_SAMPLES`` rays per node). False gives Hanrahan et al.'s plain push.
     link_budget : int, optional
         Stop refining once the links (element and cluster) exceed this count; the solution is
         then completed with the links made so far and ``status`` is ``"budget"``. Default: as
@@ -205,6 +244,7 @@ def solve_hierarchical(
     """
     from tqdm import tqdm
 
+    from ..exposure import Exposure
     from ..solution import Solution
     from ..visibility import Visibility
 
@@ -219,10 +259,11 @@ def solve_hierarchical(
         link_budget = max(1000, int(limit / BYTES_PER_LINK))
     seconds = {"initial_links": 0.0, "refine": 0.0, "links": 0.0, "solve": 0.0}
     t_start = time.perf_counter()
-    h = _Hierarchy(scene)
+    visibility = Visibility(scene, seed=seed)
+    sampler = Exposure(scene, visibility, seed=seed) if exposure else None
+    h = _Hierarchy(scene, sampler)
     if min_area is None:
         min_area = MIN_AREA_FRACTION * float(h.nodes.areas.sum())
-    visibility = Visibility(scene, seed=seed)
     if clustering is None:
         clustering = h.patches.n_patches > CLUSTER_MIN_PATCHES
     cl = None
@@ -254,9 +295,10 @@ def solve_hierarchical(
     def solve_sweeps():
         nonlocal iterations, status
         while iterations < max_iterations:  # solver sweeps
-            B = h.sweep(links, None if cl is None else cl.gather(h.nodes, h.B, h.tree.n_nodes))
+            B, Bx = h.sweep(links, None if cl is None else cl.gather(h.nodes, h.B, h.tree.n_nodes, Bx=h.Bx,
+                                                                      exposure=h.exposure))
             res = relative_change(B[h.tree.first_child < 0], h.B[h.tree.first_child < 0])
-            h.B = B
+            h.B, h.Bx = B, Bx
             iterations += 1
             residuals.append(res)
             if callback is not None and callback(SolverState(iterations, B, res)):
@@ -278,7 +320,7 @@ def solve_hierarchical(
             cl_changed = False
             if cl is not None:  # open cluster links; element pairs join the element links
                 t1 = time.perf_counter()
-                er, es, cl_changed = cl.refine(h.nodes, h.B, h.nodes.reflectance.max(axis=1), eps=eps,
+                er, es, cl_changed = cl.refine(h.nodes, h.B, h.nodes.reflectance.max(axis=1), Bx=h.Bx, eps=eps,
                                                total_power=total_power, max_new=link_budget - n_all_links())
                 if er.size:
                     new = evaluate_links(er, es, h.nodes.vertices, h.nodes.normals, visibility, n_rays=n_rays,
@@ -287,7 +329,7 @@ def solve_hierarchical(
                     links = Links.concatenate([links, new.select(new.unoccluded > 0)])
                 seconds["links"] += time.perf_counter() - t1
             can_split = h.nodes.areas / 4.0 >= min_area * (1 - 1e-9)
-            refine, split_rcv = oracle_fn(links, h.nodes.areas, h.nodes.reflectance, h.B, h.spread, eps=eps,
+            refine, split_rcv = oracle_fn(links, h.nodes.areas, h.nodes.reflectance, h.Bx, h.spread, eps=eps,
                                           total_power=total_power, can_split=can_split,
                                           n_rays=n_rays)
             room = (link_budget - n_all_links()) // 3  # a refined link becomes four
@@ -359,7 +401,8 @@ def solve_hierarchical(
         "n_clusters": 0 if cl is None else cl.ct.n_clusters,
         "clustering": bool(clustering),
         "n_initial_links": n_initial,
-        "n_rays": visibility.rays_traced,
+        "n_rays": visibility.rays_traced + (0 if sampler is None else sampler.rays_traced),
+        "n_exposure_rays": 0 if sampler is None else sampler.rays_traced,
         "refinement_passes": passes,
         "iterations": iterations,
         "residuals": residuals,
@@ -380,8 +423,10 @@ def solve_hierarchical(
     }[status]
     sol = Solution(scene=scene, patches=h.patches, tree=tree, leaves=leaves, elements=elements, radiosity=radiosity,
                    stats=stats, status=status, message=message, method="hierarchical",
+                   exposure=None if sampler is None else h.exposure[leaves],
                    options={"eps": eps, "min_area": min_area, "rtol": rtol, "max_iterations": max_iterations,
                             "n_rays": n_rays, "seed": seed, "oracle": oracle, "clustering": bool(clustering),
+                            "exposure": bool(exposure),
                             "link_budget": link_budget})
     sol._links = links
     sol._cluster_links = None if cl is None else cl.links

@@ -1,0 +1,137 @@
+"""Exposure: the fraction of an element's area that lies outside the scene's solids.
+
+Where one object rests on another (a box on the floor, a cupboard against a wall, a stair
+tread on its stringer), part of a surface is buried inside a solid: the floor under the box is
+enclosed by the box's faces, seen from their back. Mitsuba's ``diffuse`` BSDF is one-sided, so
+a back face is black and no light ever reaches the buried part. A hierarchical link that ends on
+a coarse element spreads its power over the whole element, buried part included (Hanrahan,
+Salzman & Aupperle 1991 push the gathered irradiance down unchanged), so the buried part lights
+up and the exposed part, which should receive all of it, is too dark by the buried fraction.
+
+This module measures, per element, the *exposure* e in [0, 1]: the fraction of ``samples``
+(16; 64 more, replacing the first estimate, where it was strictly between 0 and 1) stratified
+points x on the element whose cosine-distributed ray from x does not first hit the
+back of a side that carries no radiosity (a one-sided surface seen from behind: the inside of a
+solid). Rays that escape or hit any front, or a two-sided back, count as exposed. e = 1 exactly
+for an element that sees no such back face; e = 0 for one wholly inside a solid.
+
+The hierarchical solver (:mod:`hradio.solve.hierarchical`) uses it twice, so that power is
+conserved and goes where it physically lands:
+
+- push: a child c of p receives w_c H_p with w_c = e_c A_p / sum_siblings(A_k e_k) (the
+  exposed children share the parent's gathered power, sum_c A_c w_c = A_p);
+- sources: a link's form factor already counts only unblocked (hence exposed) parts of the
+  source, so it transports the *exposed* radiosity of the source, the exposure-weighted mean
+  sum(A_c e_c B_c) / sum(A_c e_c) of its leaves, not the plain area mean.
+
+Where e is between 0 and 1 because the element sees a back face at some distance, the weight
+assumes incident radiance spread evenly over its hemisphere (like ambient occlusion); in the
+buried case, which is what it is for, it is exact.
+
+Points: a jittered sqrt(samples) x sqrt(samples) grid in the unit square, warped to the
+triangle (b0 = 1 - sqrt(u), b1 = v sqrt(u)); directions cosine-weighted (Malley) from two more
+PCG32 numbers; PCG32 stream = the node's id, so values do not depend on batching.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Points (one ray each) per element; a square number.
+EXPOSURE_SAMPLES = 16
+#: Points for a second, finer estimate of the elements the first found partly buried (0 < e < 1):
+#: only those have a noisy exposure, and E + (B - E) / e divides by it.
+PARTIAL_SAMPLES = 64
+#: Rays per Mitsuba call.
+BATCH_RAYS = 1 << 22
+
+
+def inside_sides(scene) -> np.ndarray:
+    """bool (n_triangles, 2): True for (triangle, side) pairs that carry no radiosity and are a
+    back side (side 1), i.e. the inside of a one-sided solid."""
+    from .scene import BACK
+
+    refl = scene.reflectance
+    emis = scene.emission
+    carries = (refl.max(axis=2) > 0) | (emis.max(axis=2) > 0)
+    out = np.zeros(carries.shape, dtype=bool)
+    out[:, BACK] = ~carries[:, BACK]
+    return out
+
+
+class Exposure:
+    """Exposure sampler for one scene, tracing through ``visibility``'s ray scene."""
+
+    def __init__(self, scene, visibility, *, samples: int = EXPOSURE_SAMPLES,
+                 partial_samples: int = PARTIAL_SAMPLES, seed: int = 0):
+        import math
+
+        for m in (samples, partial_samples):
+            side = int(round(math.sqrt(m)))
+            if side * side != m or m < 1:
+                raise ValueError(f"exposure samples must be square numbers >= 1, got {m!r}")
+        self.samples = int(samples)
+        self.partial_samples = int(partial_samples)
+        self.seed = int(seed)
+        self.visibility = visibility
+        self.inside = inside_sides(scene)
+        self.rays_traced = 0
+        self.any_inside = bool(self.inside.any())
+
+    def __call__(self, vertices: np.ndarray, normals: np.ndarray, ids: np.ndarray) -> np.ndarray:
+        """Exposure (n,) float64 of elements with corners ``vertices`` (n, 3, 3), unit normals
+        (n, 3) on their radiosity side, and node ids ``ids`` (the sampler streams)."""
+        n = len(vertices)
+        out = np.ones(n, dtype=np.float64)
+        if n == 0 or not self.any_inside:  # no one-sided back anywhere: everything is exposed
+            return out
+        out = self._estimate(vertices, normals, ids, self.samples, 0)
+        part = np.nonzero((out > 0) & (out < 1))[0]
+        if part.size:  # a finer, independent estimate where the element is partly buried
+            out[part] = self._estimate(vertices[part], normals[part], ids[part], self.partial_samples, 1)
+        return out
+
+    def _estimate(self, vertices, normals, ids, m, round_):
+        out = np.empty(len(vertices))
+        per = max(1, BATCH_RAYS // m)
+        for s in range(0, len(vertices), per):  # batches of elements, each one drjit kernel
+            e = min(len(vertices), s + per)
+            out[s:e] = self._batch(vertices[s:e], normals[s:e], ids[s:e], m, round_)
+        self.rays_traced += len(vertices) * m
+        return out
+
+    def _batch(self, vertices, normals, ids, m, round_):
+        import drjit as dr
+        import mitsuba as mi
+
+        k = len(vertices)
+        elem = dr.repeat(dr.arange(mi.UInt32, k), m)
+        sub = dr.arange(mi.UInt32, k * m) % m
+        stream = dr.gather(mi.UInt64, mi.UInt64(np.ascontiguousarray(ids, dtype=np.uint64)), elem)
+        rng = mi.PCG32(size=k * m, initstate=(mi.UInt64(self.seed) * 0x9E3779B97F4A7C15 + mi.UInt64(sub)
+                                              + mi.UInt64(round_) * 0xD1B54A32D192ED03), initseq=stream)
+        g = int(round(m**0.5))
+        u = (mi.Float(sub // g) + rng.next_float32()) / g
+        v = (mi.Float(sub % g) + rng.next_float32()) / g
+        flat = mi.Float(np.ascontiguousarray(vertices, dtype=np.float32).reshape(-1))
+        c = [dr.gather(mi.Point3f, flat, elem * 3 + j) for j in range(3)]
+        su = dr.sqrt(u)
+        b0 = 1 - su
+        b1 = v * su
+        p = c[0] * b0 + c[1] * b1 + c[2] * (1 - b0 - b1)
+        nrm = dr.gather(mi.Vector3f, mi.Float(np.ascontiguousarray(normals, dtype=np.float32).reshape(-1)), elem)
+        frame = mi.Frame3f(nrm)
+        local = mi.warp.square_to_cosine_hemisphere(mi.Point2f(rng.next_float32(), rng.next_float32()))
+        d = frame.to_world(local)
+        ray = mi.Ray3f(p + nrm * dr.opaque(mi.Float, self.visibility.offset), d)
+        si = self.visibility.mi_scene.ray_intersect_preliminary(ray)
+        hit = si.is_valid()
+        prim = dr.select(hit, si.prim_index, 0)
+        its = si.compute_surface_interaction(ray)
+        back = hit & (dr.dot(its.n, d) > 0)
+        inside_back = dr.gather(mi.Bool, mi.Bool(np.ascontiguousarray(self.inside[:, 1])), prim, hit)
+        buried = back & inside_back
+        count = dr.zeros(mi.Float, k)
+        dr.scatter_reduce(dr.ReduceOp.Add, count, dr.select(buried, 1.0, 0.0), elem)
+        dr.eval(count)
+        return 1.0 - count.numpy().astype(np.float64) / m
