@@ -8,7 +8,18 @@ A link r <- s carries (Hanrahan, Salzman & Aupperle 1991):
   (0 < H < 1 marks a partially visible pair, i.e. a shadow boundary);
 - ``spread``: the variation of the point-to-source form factor across the receiver, max - min of
   F_dA->s at the centroids of r's four children (what a constant-radiosity receiver misses);
-- ``quadrature_error``: the kernel's own estimate of |F_high - F_low|.
+- ``quadrature_error``: the kernel's own estimate of |F_high - F_low|;
+- ``child_weight``: F_dA->s at r's four children's centroids over their mean (1 where all are
+  0), the shape of the transfer across the receiver one level down: when r is split, the solver
+  hands child k the share child_weight_k (times its exposure, renormalised) of the link's
+  irradiance instead of an even share, so the receiver's first-order variation is kept and the
+  link still delivers exactly A_r F_rs B_s in all;
+- ``source_weight``: F from r's centroid to the four children of s (corner children by vertex,
+  then the middle one), over their mean: when s is split, the link transports the weighted mean
+  of its children's radiosity, which keeps the correlation between the source's light and the
+  kernel that a plain mean misses (a bright pool under the light seen by the ceiling).
+
+Child columns are in vertex order of ``node_vertices``; the solver maps them to tree slots.
 
 :func:`evaluate_links` fills all of these for whole arrays of new links at once (drjit kernels
 for the form factors and the shadow rays, no Python loop over links).
@@ -30,6 +41,8 @@ class Links:
     visibility: np.ndarray  # (n,) float32
     spread: np.ndarray  # (n,) float64
     quadrature_error: np.ndarray  # (n,) float64
+    child_weight: np.ndarray  # (n, 4) float32
+    source_weight: np.ndarray  # (n, 4) float32
 
     @property
     def n_links(self) -> int:
@@ -38,7 +51,8 @@ class Links:
     @classmethod
     def empty(cls) -> "Links":
         z = np.zeros(0)
-        return cls(np.zeros(0, np.int64), np.zeros(0, np.int64), z, z, np.zeros(0, np.float32), z, z)
+        return cls(np.zeros(0, np.int64), np.zeros(0, np.int64), z, z, np.zeros(0, np.float32), z, z,
+                   np.ones((0, 4), np.float32), np.ones((0, 4), np.float32))
 
     def select(self, mask) -> "Links":
         return Links(*(getattr(self, f.name)[mask] for f in dataclasses.fields(self)))
@@ -47,6 +61,20 @@ class Links:
     def concatenate(parts) -> "Links":
         parts = [p for p in parts if p.n_links] or [Links.empty()]
         return Links(*(np.concatenate([getattr(p, f.name) for p in parts]) for f in dataclasses.fields(Links)))
+
+
+def child_triangles(vertices: np.ndarray) -> np.ndarray:
+    """(n, 4, 3, 3) the four midpoint children of triangles (n, 3, 3), same winding: the corner
+    children at vertices 0, 1, 2, then the middle one."""
+    v0, v1, v2 = vertices[:, 0], vertices[:, 1], vertices[:, 2]
+    m01, m12, m20 = (v0 + v1) / 2, (v1 + v2) / 2, (v2 + v0) / 2
+    return np.stack([np.stack(t, axis=1) for t in ((v0, m01, m20), (m01, v1, m12), (m20, m12, v2), (m01, m12, m20))],
+                    axis=1)
+
+
+def _normalised(w: np.ndarray) -> np.ndarray:
+    mean = w.mean(axis=1, keepdims=True)
+    return np.where(mean > 0, w / np.where(mean > 0, mean, 1.0), 1.0).astype(np.float32)
 
 
 def child_centroids(vertices: np.ndarray) -> np.ndarray:
@@ -60,22 +88,29 @@ def child_centroids(vertices: np.ndarray) -> np.ndarray:
 LINK_BATCH = 1 << 19
 
 
+#: Shadow rays per link, as a multiple of ``n_rays``, where an end is partly buried
+#: (0 < exposure < 1): half its samples may start inside a solid, so its visible fraction is the
+#: product of two unknowns, and the solver divides by the exposure to show the exposed part.
+PARTIAL_RAY_FACTOR = 4
+
+
 def evaluate_links(receiver, source, node_vertices, node_normals, visibility, *, n_rays: int, stream_offset: int,
-                   near_rtol: float | None = None):
+                   near_rtol: float | None = None, node_exposure: np.ndarray | None = None):
     """:class:`Links` for receiver <- source node pairs, in batches of LINK_BATCH (see
-    :func:`_evaluate_batch`)."""
+    :func:`_evaluate_batch`). ``node_exposure`` (per node, :mod:`hradio.exposure`): links with a
+    partly buried end get ``PARTIAL_RAY_FACTOR * n_rays`` shadow rays."""
     receiver = np.asarray(receiver, dtype=np.int64)
     source = np.asarray(source, dtype=np.int64)
     parts = [
         _evaluate_batch(receiver[s:s + LINK_BATCH], source[s:s + LINK_BATCH], node_vertices, node_normals, visibility,
-                        n_rays=n_rays, stream_offset=stream_offset + s, near_rtol=near_rtol)
+                        n_rays=n_rays, stream_offset=stream_offset + s, near_rtol=near_rtol, node_exposure=node_exposure)
         for s in range(0, len(receiver), LINK_BATCH)  # batches of links, each whole-array
     ]
     return Links.concatenate(parts)
 
 
 def _evaluate_batch(receiver, source, node_vertices, node_normals, visibility, *, n_rays: int, stream_offset: int,
-                    near_rtol: float | None = None):
+                    near_rtol: float | None = None, node_exposure: np.ndarray | None = None):
     """:class:`Links` for receiver <- source node pairs, with form factors, errors and visibility.
 
     ``near_rtol`` loosens the adaptive quadrature of near pairs (the kernel's default when None);
@@ -93,9 +128,20 @@ def _evaluate_batch(receiver, source, node_vertices, node_normals, visibility, *
     pts = child_centroids(rv).reshape(-1, 3)
     pf = point_to_triangle(pts, np.repeat(node_normals[receiver], 4, axis=0), np.repeat(sv, 4, axis=0)).reshape(n, 4)
     spread = pf.max(axis=1) - pf.min(axis=1)
+    xr = rv.mean(axis=1)
+    ps = point_to_triangle(np.repeat(xr, 4, axis=0), np.repeat(node_normals[receiver], 4, axis=0),
+                           child_triangles(sv).reshape(-1, 3, 3)).reshape(n, 4)
     H = np.zeros(n, dtype=np.float32)
     nz = F0 > 0
-    if nz.any():
-        H[nz] = visibility.pair_fraction(rv[nz], sv[nz], n_rays=n_rays, stream_offset=stream_offset)
+    boost = np.zeros(n, dtype=bool)
+    if node_exposure is not None:
+        er, es = node_exposure[receiver], node_exposure[source]
+        boost = ((er > 0) & (er < 1)) | ((es > 0) & (es < 1))
+    for group, rays in ((nz & ~boost, n_rays), (nz & boost, PARTIAL_RAY_FACTOR * n_rays)):
+        if group.any():  # pair k keeps stream stream_offset + k whatever its group
+            idx = np.nonzero(group)[0]
+            H[idx] = visibility.pair_fraction(rv[idx], sv[idx], n_rays=rays, stream_offset=stream_offset,
+                                              streams=idx)
     return Links(receiver=receiver, source=source, form_factor=F0 * H, unoccluded=F0, visibility=H,
-                 spread=spread, quadrature_error=np.asarray(err, dtype=np.float64))
+                 spread=spread, quadrature_error=np.asarray(err, dtype=np.float64),
+                 child_weight=_normalised(pf), source_weight=_normalised(ps))

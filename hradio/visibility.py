@@ -120,11 +120,13 @@ class Visibility:
         return out
 
     # ------------------------------------------------------------------ triangles to triangles
-    def pair_fraction(self, receiver_vertices, source_vertices, *, n_rays: int = 4, stream_offset: int = 0):
+    def pair_fraction(self, receiver_vertices, source_vertices, *, n_rays: int = 4, stream_offset: int = 0,
+                      streams: np.ndarray | None = None):
         """Visible fraction H (n,) float32 between triangle pairs, from ``n_rays`` rays each.
 
         ``receiver_vertices`` and ``source_vertices`` are (n, 3, 3) corners wound about the normal
-        of the side that carries radiosity. Pair k uses PCG32 stream ``stream_offset + k``.
+        of the side that carries radiosity. Pair k uses PCG32 stream ``stream_offset + k``, or
+        ``stream_offset + streams[k]`` where ``streams`` is given.
         """
         import drjit as dr
         import mitsuba as mi
@@ -138,18 +140,19 @@ class Visibility:
         per = max(1, BATCH_RAYS // max(n_rays, 1))
         for s in range(0, n, per):  # batches of pairs
             e = min(n, s + per)
-            out[s:e] = self._pair_batch(rv[s:e], sv[s:e], n_rays, stream_offset + s).numpy()
+            ids = np.arange(s, e, dtype=np.uint64) if streams is None else np.asarray(streams[s:e], dtype=np.uint64)
+            out[s:e] = self._pair_batch(rv[s:e], sv[s:e], n_rays, ids + np.uint64(stream_offset)).numpy()
         self.rays_traced += n * n_rays
         return out
 
-    def _pair_batch(self, rv, sv, n_rays, first_stream):
+    def _pair_batch(self, rv, sv, n_rays, pair_streams):
         import drjit as dr
         import mitsuba as mi
 
         k = rv.shape[0]
         pair = dr.arange(mi.UInt32, k)
         idx = dr.repeat(pair, n_rays)  # pair index of each ray: 0,0,..,1,1,..
-        stream = mi.UInt64(idx) + mi.UInt64(first_stream)
+        stream = dr.gather(mi.UInt64, mi.UInt64(np.ascontiguousarray(pair_streams, dtype=np.uint64)), idx)
         sub = dr.arange(mi.UInt32, k * n_rays) % n_rays
         rng = mi.PCG32(size=k * n_rays, initstate=mi.UInt64(self.seed) * 0x9E3779B97F4A7C15 + mi.UInt64(sub), initseq=stream)
 

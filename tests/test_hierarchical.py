@@ -147,3 +147,40 @@ def test_stats_and_options():
         hradio.solve(scene, eps=0)
     h1 = hradio.solve(scene, eps=1e-4, max_iterations=1)
     assert h1.status == "max_iterations" and not h1.success
+
+
+def test_furnace_per_element_error_with_child_weights():
+    """Furnace box (B = 2 everywhere, exact) at eps = 1e-4: links hand their receiver's children
+    shares shaped by the point form factors at the children (and take the kernel-weighted mean
+    of their source's children), so an element that gathers over links at several levels keeps
+    closure to first order. Measured: largest error 8.8%, area-weighted mean 0.8% (with even
+    shares, Hanrahan's plain push, they were 26% and 3.3%); limits 15% and 2%."""
+    scene = hradio.load_scene(SCENES / "furnace-box.xml")
+    h = hradio.solve(scene, method="hierarchical", eps=1e-4, rtol=1e-9)
+    e = np.abs(h.radiosity / 2.0 - 1.0).max(axis=1)
+    assert e.max() < 0.15
+    assert float((e * h.element_areas).sum() / h.element_areas.sum()) < 0.02
+
+
+def test_child_columns_map_to_tree_slots():
+    """Links carry per-child weights in the vertex order of a node's corners; the solver maps
+    them to tree slots, swapping corners 1 and 2 on back sides. Checked geometrically: the
+    centroid of the child in slot k is the k-th mapped child centroid, on front and back sides."""
+    import importlib
+
+    from hradio.links import child_centroids
+
+    from builders import array_scene
+
+    hier = importlib.import_module("hradio.solve.hierarchical")
+    tri = np.array([[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]], [[0.0, 1.0, 0.0], [0.0, 1.0, 1.0], [1.0, 1.0, 0.0]]])
+    scene = array_scene(tri, 0.5, 0.0, twosided=[True, True])
+    h = hier._Hierarchy(scene)
+    roots = np.arange(h.tree.n_nodes)
+    assert set(h.nodes.side.tolist()) == {0, 1}
+    h.split(roots)
+    kids = h.tree.first_child[roots][:, None] + np.arange(4)
+    want = h.nodes.vertices[kids].mean(axis=2)  # (n, 4, 3) by slot
+    index = h._slots(roots, np.tile(np.arange(4.0), (len(roots), 1))).astype(int)  # vertex column per slot
+    got = np.take_along_axis(child_centroids(h.nodes.vertices[roots]), index[:, :, None], axis=1)
+    np.testing.assert_allclose(got, want, atol=1e-12)

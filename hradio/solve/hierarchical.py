@@ -100,14 +100,75 @@ class _Hierarchy:
             self.Bx = np.concatenate([self.Bx, self.Bx[t.parent[new]]])
             self.spread = np.concatenate([self.spread, np.zeros((len(new), 3))])
 
+    def _slots(self, nodes, weights):
+        """Per-link child columns (vertex order of the node's corners) -> tree slot order: a
+        back-side node's corners 1 and 2 are swapped (:func:`hradio.mesh.make_elements`)."""
+        w = weights.astype(np.float64)
+        back = self.nodes.side[nodes] == 1
+        w[back] = w[back][:, [0, 2, 1, 3]]
+        return w
+
+    def _gather_plan(self, links: Links):
+        """How the sweep gathers: c_l = F_l S_l, then (target node, link, weight) entries.
+
+        S_l, the radiosity link l transports: the exposed radiosity Bx of its source s, or where
+        s has children, sum_k a_lk Bx[s_k] with a_lk proportional to the link's source weights
+        times the children's exposures (:class:`~hradio.links.Links`); given as (link, node,
+        coefficient) entries.
+        Receivers: every link adds c_l to its receiver r. Where r has children, child k also gets
+        (w_lk - pw_k) c_l, w_lk = 4 cw_lk e_k / sum_j cw_lj e_j from the link's child weights
+        cw and the children's exposures e, pw_k the child's push weight: with the push that
+        follows, child k receives w_lk c_l from this link, and sum_k A_k w_lk = A_r keeps the
+        link's power. Cached until the links or the tree change."""
+        key = (id(links), links.n_links, self.tree.n_nodes)
+        if getattr(self, "_plan_key", None) == key:
+            return self._plan
+        fc_all = self.tree.first_child
+        n_l = links.n_links
+        # sources
+        s = links.source
+        fs = fc_all[s]
+        inner_s = np.nonzero(fs >= 0)[0]
+        skids = fs[inner_s, None] + np.arange(4)
+        es = self.exposure[skids]
+        a = self._slots(s[inner_s], links.source_weight[inner_s]) * es
+        total = a.sum(axis=1, keepdims=True)
+        fallback = es.sum(axis=1, keepdims=True)
+        a = np.where(total > 0, a / np.where(total > 0, total, 1.0), es / np.where(fallback > 0, fallback, 1.0))
+        use = (total[:, 0] > 0) | (fallback[:, 0] > 0)
+        leaf_like = np.ones(n_l, dtype=bool)
+        leaf_like[inner_s[use]] = False
+        src_link = np.concatenate([np.nonzero(leaf_like)[0], np.repeat(inner_s[use], 4)])
+        src_node = np.concatenate([s[leaf_like], skids[use].ravel()])
+        src_coef = np.concatenate([np.ones(int(leaf_like.sum())), a[use].ravel()])
+        # receivers
+        r = links.receiver
+        fc = fc_all[r]
+        inner = np.nonzero(fc >= 0)[0]
+        kids = fc[inner, None] + np.arange(4)  # (m, 4)
+        cw = self._slots(r[inner], links.child_weight[inner]) * self.exposure[kids]
+        total = cw.sum(axis=1, keepdims=True)
+        w = np.where(total > 0, 4.0 * cw / np.where(total > 0, total, 1.0), self.push_weight[kids])
+        delta = (w - self.push_weight[kids]).ravel()
+        keep = delta != 0
+        target = np.concatenate([r, kids.ravel()[keep]])
+        link = np.concatenate([np.arange(n_l), np.repeat(inner, 4)[keep]])
+        weight = np.concatenate([np.ones(n_l), delta[keep]])
+        self._plan_key = key
+        self._plan = (src_link, src_node, src_coef, target, link, weight)
+        return self._plan
+
     def sweep(self, links: Links, extra: np.ndarray | None = None):
         """One Jacobi sweep of gather + push-pull; returns the new (B, Bx) of every node.
         ``extra``: irradiance (n_nodes, 3) gathered elsewhere (cluster links)."""
         t = self.tree
         n = t.n_nodes
         H = np.zeros((n, 3)) if extra is None else extra.copy()
+        src_link, src_node, src_coef, target, link, weight = self._gather_plan(links)
         for c in range(3):  # colour channels
-            H[:, c] += np.bincount(links.receiver, weights=links.form_factor * self.Bx[links.source, c], minlength=n)
+            S = np.bincount(src_link, weights=src_coef * self.Bx[src_node, c], minlength=links.n_links)
+            contrib = links.form_factor * S
+            H[:, c] += np.bincount(target, weights=weight * contrib[link], minlength=n)
         levels = [np.nonzero(t.level == L)[0] for L in range(t.max_level + 1)]
         for L in range(1, len(levels)):  # push: a node receives its share of what its ancestors gathered
             idx = levels[L]
@@ -151,7 +212,7 @@ def _initial_links(h: _Hierarchy, visibility, n_rays, scale):
     rcv = np.concatenate([i, j])
     src = np.concatenate([j, i])
     links = evaluate_links(rcv, src, h.nodes.vertices, h.nodes.normals, visibility, n_rays=n_rays, stream_offset=0,
-                           near_rtol=LINK_NEAR_RTOL)
+                           near_rtol=LINK_NEAR_RTOL, node_exposure=h.exposure)
     return links.select(links.unoccluded > 0)
 
 
@@ -324,7 +385,7 @@ def solve_hierarchical(
                                                total_power=total_power, max_new=link_budget - n_all_links())
                 if er.size:
                     new = evaluate_links(er, es, h.nodes.vertices, h.nodes.normals, visibility, n_rays=n_rays,
-                                         stream_offset=streams, near_rtol=LINK_NEAR_RTOL)
+                                         stream_offset=streams, near_rtol=LINK_NEAR_RTOL, node_exposure=h.exposure)
                     streams += 2 * new.n_links
                     links = Links.concatenate([links, new.select(new.unoccluded > 0)])
                 seconds["links"] += time.perf_counter() - t1
@@ -358,7 +419,7 @@ def solve_hierarchical(
             t1 = time.perf_counter()
             new = evaluate_links(np.concatenate([rcv_a, rcv_b]), np.concatenate([src_a, src_b]), h.nodes.vertices,
                                  h.nodes.normals, visibility, n_rays=n_rays, stream_offset=streams,
-                                 near_rtol=LINK_NEAR_RTOL)
+                                 near_rtol=LINK_NEAR_RTOL, node_exposure=h.exposure)
             streams += 2 * new.n_links
             seconds["links"] += time.perf_counter() - t1
             links = Links.concatenate([links.select(~refine), new.select(new.unoccluded > 0)])
