@@ -74,6 +74,10 @@ def _register():
                     value += w[k] * dr.gather(mi.Color3f, d["corner_value"], el * 3 + k, valid)
             else:
                 value = dr.gather(mi.Color3f, d["value"], el, valid)
+            tex = d.get("texture")
+            if tex is not None:  # textured reflectance, per hit: B(x) = E + rho(x) / rho_el (B - E)
+                E = dr.gather(mi.Color3f, d["element_emission"], el, valid)
+                value = E + (value - E) * _texture_ratio(tex, tri, back, b1, b2, el, valid)
             L = dr.select(valid, value * dr.inv_pi, 0.0)
             return mi.Spectrum(L), pi.is_valid(), []
 
@@ -85,6 +89,25 @@ def _register():
 
     mi.register_integrator("hradio_radiosity", lambda props: RadiosityIntegrator(props))
     _registered = True
+
+
+def _texture_ratio(tex, tri, back, b1, b2, el, valid):
+    """rho(x) / rho_element per hit, from the scene's own textures (:meth:`Scene.reflectance_at`,
+    numpy, on the evaluated wavefront; 1 where the triangle is not textured)."""
+    import drjit as dr
+    import mitsuba as mi
+
+    dr.eval(tri, back, b1, b2, el, valid)
+    t = np.asarray(tri.numpy(), dtype=np.int64)
+    ok = np.asarray(valid.numpy(), dtype=bool) & tex["textured_triangle"][t]
+    ratio = np.ones((t.shape[0], 3), dtype=np.float32)
+    if ok.any():
+        side = np.asarray(back.numpy(), dtype=np.int64)[ok]
+        bary = np.stack([np.asarray(b1.numpy())[ok], np.asarray(b2.numpy())[ok]], axis=1)
+        rho_x = tex["scene"].reflectance_at(t[ok], side, bary)
+        rho_el = tex["element_reflectance"][np.asarray(el.numpy(), dtype=np.int64)[ok]]
+        ratio[ok] = np.where(rho_el > 0, rho_x / np.where(rho_el > 0, rho_el, 1.0), 1.0)
+    return mi.Color3f(*(mi.Float(np.ascontiguousarray(ratio[:, c])) for c in range(3)))
 
 
 def _cell_of_point_dr(b1, b2, m):
@@ -138,8 +161,12 @@ def render_solution(solution, sensor, *, mode: str = "smooth", spp: int = 4, see
     return (acc / spp).astype(np.float32)[..., :3]
 
 
-def render_data(scene_vertices, tree, leaves, patches, n_triangles, radiosity, corner_values, *, smooth):
-    """drjit arrays the integrator reads (built once per render call)."""
+def render_data(scene_vertices, tree, leaves, patches, n_triangles, radiosity, corner_values, *, smooth,
+                scene=None, elements=None):
+    """drjit arrays the integrator reads (built once per render call). With ``scene`` and
+    ``elements`` given and some shape textured, hits on textured triangles modulate the
+    element's reflected radiosity B - E by the texture's reflectance there over the element's
+    mean reflectance (what the solver used), so texture detail finer than the elements shows."""
     import mitsuba as mi
 
     e1 = scene_vertices[:, 1] - scene_vertices[:, 0]
@@ -173,4 +200,10 @@ def render_data(scene_vertices, tree, leaves, patches, n_triangles, radiosity, c
         data["corner_value"] = f(corner_values)
     else:
         data["value"] = f(radiosity)
+    if scene is not None and elements is not None:
+        textured = scene.textured_shapes
+        if textured.any():
+            data["texture"] = {"scene": scene, "textured_triangle": textured[scene.shape_index],
+                               "element_reflectance": np.asarray(elements.reflectance, dtype=np.float64)}
+            data["element_emission"] = f(elements.emission)
     return data

@@ -193,6 +193,16 @@ class Scene:
 
     # ---------------------------------------------------------------- derived geometry
     @property
+    def textured_shapes(self) -> np.ndarray:
+        """bool (n_shapes,): shapes whose reflectance on some side is a texture (elements then
+        average it over their own area, and renders show it per pixel)."""
+        flags = np.zeros(len(self.shapes), dtype=bool)
+        for k, albedos in enumerate(self._albedos[: len(self.shapes)]):
+            if albedos is not None:
+                flags[k] = any(a is not None and a.texture is not None for a in albedos)
+        return flags
+
+    @property
     def n_triangles(self) -> int:
         return int(self.vertices.shape[0])
 

@@ -188,7 +188,8 @@ class Solution:
 
         corner = self.corner_radiosity() if smooth else None
         return render_data(self.scene.vertices, self.tree, self.leaves, self.patches,
-                           self.scene.n_triangles, self.exposed_radiosity, corner, smooth=smooth)
+                           self.scene.n_triangles, self.exposed_radiosity, corner, smooth=smooth,
+                           scene=self.scene, elements=self.elements)
 
     def _ray_scene(self):
         if getattr(self, "_mi_ray_scene", None) is None:

@@ -121,3 +121,54 @@ def test_backend_refuses_llvm15_with_the_fix():
     assert r.returncode == 1  # a Python exception, not SIGABRT (-6) from inside LLVM
     assert "BackendError" in r.stderr and "libLLVM 15" in r.stderr
     assert "libllvm19" in r.stderr and "DRJIT_LIBLLVM_PATH" in r.stderr
+
+
+def test_textures_show_per_pixel():
+    """A checkerboard floor (Mitsuba's checkerboard: color0 0.8 where (u mod 1 > 0.5) ==
+    (v mod 1 > 0.5), else color1 0.2) under an area light, solved with one element per
+    triangle: each element's reflectance is the checker's mean, but the image modulates its
+    reflected radiosity per pixel by rho(x) / rho_element, so neighbouring cells differ by
+    c0 / c1 = 4 (the irradiance varies little across one cell; limit 4 +- 10%), where a flat
+    average would give 1."""
+    import warnings
+
+    d = {
+        "type": "scene",
+        "floor": {"type": "rectangle", "to_world": mi_transform(scale=2.0),
+                  "bsdf": {"type": "diffuse", "reflectance": {"type": "checkerboard", "color0": 0.8,
+                                                                "color1": 0.2}}},
+        "light": {"type": "rectangle", "to_world": mi_transform(translate=(0, 0, 3.0), scale=1.0, flip=True),
+                  "emitter": {"type": "area", "radiance": 5.0}},
+        "cam": {"type": "perspective", "fov": 60,
+                "to_world": mi_lookat((0, 0, 2.5), (0, 0, 0), (0, 1, 0)),
+                "film": {"type": "hdrfilm", "width": 64, "height": 64}},
+    }
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        scene = hradio.load_scene(d)
+    sol = hradio.solve(scene, method="dense", max_edge=100.0)
+    assert sol.n_elements == 4  # two triangles each side of the floor's front, and the light
+    img = sol.render(0, mode="flat", spp=16)
+    y = img[..., 1]
+    # the checker's cells (scale 2 => uv in [0, 1]: four cells of 0.5) map to the image
+    # quadrants; sample the centres of two neighbouring quadrants
+    q = [y[12:20, 12:20].mean(), y[12:20, 44:52].mean()]
+    ratio = max(q) / min(q)
+    assert abs(ratio / 4.0 - 1.0) < 0.1, ratio
+
+
+def mi_transform(*, translate=(0.0, 0.0, 0.0), scale=1.0, flip=False):
+    import mitsuba as mi
+
+    hradio.backend.ensure_variant()
+    t = mi.ScalarTransform4f().translate(list(translate)).scale([scale, scale, scale])
+    if flip:
+        t = t.rotate([1, 0, 0], 180)
+    return t
+
+
+def mi_lookat(origin, target, up):
+    import mitsuba as mi
+
+    hradio.backend.ensure_variant()
+    return mi.ScalarTransform4f().look_at(origin=list(origin), target=list(target), up=list(up))
