@@ -70,12 +70,13 @@ def test_furnace_error_falls_with_eps():
 
 def test_energy_balance_closed_box():
     """In the closed furnace box nothing escapes: absorbed power sum (1 - rho) H A equals the
-    emitted power sum E A = 6 W. Stated tolerance 1%: the hierarchy's source-side averaging
-    redistributes (measured 0.6% at eps = 2e-5); the dense solver meets 1e-5."""
+    emitted power sum E A = 6 W. Measured 1.9e-6 at eps = 2e-5 with the final gather (0.6%
+    without it, from the mixed-level closure); limit 1e-4, the links' near-pair quadrature
+    (rtol 1e-3 of F, mostly cancelling); the dense solver meets 1e-5."""
     scene = hradio.load_scene(SCENES / "furnace-box.xml")
     p = hradio.solve(scene, method="hierarchical", rtol=1e-9).power()
     np.testing.assert_allclose(p["emitted"], 6.0, rtol=1e-6)
-    np.testing.assert_allclose(p["absorbed"], p["emitted"], rtol=1e-2)
+    np.testing.assert_allclose(p["absorbed"], p["emitted"], rtol=1e-4)
 
 
 def test_links_cover_every_interaction_exactly_once():
@@ -150,16 +151,32 @@ def test_stats_and_options():
 
 
 def test_furnace_per_element_error_with_child_weights():
-    """Furnace box (B = 2 everywhere, exact) at eps = 1e-4: links hand their receiver's children
-    shares shaped by the point form factors at the children (and take the kernel-weighted mean
-    of their source's children), so an element that gathers over links at several levels keeps
-    closure to first order. Measured: largest error 8.8%, area-weighted mean 0.8% (with even
-    shares, Hanrahan's plain push, they were 26% and 3.3%); limits 15% and 2%."""
+    """Furnace box (B = 2 everywhere, exact) at eps = 1e-4 without the final gather: links hand
+    their receiver's children shares shaped by the point form factors at the children (and take
+    the kernel-weighted mean of their source's children), so an element that gathers over links
+    at several levels keeps closure to first order. Measured: largest error 8.8%, area-weighted
+    mean 0.8% (with even shares, Hanrahan's plain push, they were 26% and 3.3%); limits 15%, 2%."""
     scene = hradio.load_scene(SCENES / "furnace-box.xml")
-    h = hradio.solve(scene, method="hierarchical", eps=1e-4, rtol=1e-9)
+    h = hradio.solve(scene, method="hierarchical", eps=1e-4, rtol=1e-9, final_gather=False)
+    assert h.stats["n_final_gather_pairs"] == 0
     e = np.abs(h.radiosity / 2.0 - 1.0).max(axis=1)
     assert e.max() < 0.15
     assert float((e * h.element_areas).sum() / h.element_areas.sum()) < 0.02
+
+
+@pytest.mark.parametrize("eps", [1e-3, 1e-4])
+def test_final_gather_makes_the_furnace_exact(eps):
+    """With the final gather every leaf gathers over its ancestors' links with its own form
+    factors, so leaf closure sum_s F_ls = 1 holds whatever the mix of link levels and the furnace
+    box gives B = 2 on every element, to the links' quadrature (near pairs at rtol 1e-3 of F,
+    most of which cancels in the closure): measured largest error 4e-5 / 5e-5 and area mean
+    7e-6 / 5e-6 at eps 1e-3 / 1e-4. Limits: 2e-4 and the dense validation case's 2.5e-5."""
+    scene = hradio.load_scene(SCENES / "furnace-box.xml")
+    h = hradio.solve(scene, method="hierarchical", eps=eps, rtol=1e-10)
+    assert h.stats["n_final_gather_pairs"] > 0
+    e = np.abs(h.radiosity / 2.0 - 1.0).max(axis=1)
+    assert e.max() < 2e-4
+    assert float((e * h.element_areas).sum() / h.element_areas.sum()) < 2.5e-5
 
 
 def test_child_columns_map_to_tree_slots():

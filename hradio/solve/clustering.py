@@ -7,21 +7,30 @@ ordinary element links (:mod:`hradio.links`); this module handles the links with
 
 Transfer over a cluster link R <- S (centres c_R, c_S, distance d, unit direction w from R to S):
 
-- source intensity [W/sr] towards R: a cluster radiates isotropically, I = P_S / (4 pi) with
-  P_S = sum A_i B_i its exitant power (Sillion 1995, isotropic clusters); an element radiates as
-  a Lambertian surface, I = B_s A_s max(n_s . (-w), 0) / pi;
-- flux density at R [W/m^2 across w]: Phi = H_RS I / d^2, H_RS in [0, 1] the fraction of shadow
-  rays between random points of the two ends that are unoccluded *and* leave and reach the front
-  of the sampled patches (so a cluster whose patches face away sends less);
+- source intensity [W/sr] towards R: a cluster's patches radiate sum_i A_i B_i max(n_i . v, 0) / pi
+  in direction v; hradio splits its power P_S = sum A_i B_i into a flat part of power |M_S|,
+  M_S = sum A_i B_i n_i, radiating as one Lambertian patch of normal M_S / |M_S|, and an
+  isotropic rest: I(v) = (P_S - |M_S|) / (4 pi) + max(M_S . v, 0) / pi. It is exact for a flat
+  cluster (a wall: |M| = P) and for a closed convex one seen from afar on average (|M| = 0, the
+  isotropic clusters of Sillion 1995), and it conserves P_S over the sphere of directions. An
+  element radiates as a Lambertian surface, I = B_s A_s max(n_s . (-w), 0) / pi;
+- flux density at R [W/m^2 across w]: Phi = H_RS I / d^2, H_RS the kernel-weighted unoccluded
+  fraction of shadow rays between random points of the two ends (as for element links);
 - an element receiver gets irradiance Phi max(n_R . w, 0); a cluster receiver passes it down to
-  the patches below it as H_i = kappa Phi max(0, 1/4 + n_i . w / 2) (first-order spherical-harmonic
-  fit of the clamped cosine), with kappa = min(1, pi r_R^2 / A_proj,R(w)).
+  the patches below it as kappa Phi g(n_i . w), g the clamped cosine max(x, 0) expanded to second
+  order in Legendre polynomials, g(x) = 1/4 + x/2 + 5/16 P2(x) (the irradiance kernel of
+  Ramamoorthi & Hanrahan 2001; its mean over orientations is exact, its error at most 0.094
+  of the flux, at grazing angles), accumulated over links as c0 + c1 . n + n^T C2 n per cluster,
+  with kappa = min(1, pi r_R^2 / A_proj,R(w)).
 
-**Conservative bound** (never creates light): the power a cluster receiver takes from one link
-is at most Phi pi r_R^2, the flux through the cross-section of its bounding sphere (Smits et al.
-1994 bound cluster transfers by their bounding volumes; kappa enforces it), and an isotropic
-source's power P_S spreads over the full sphere of directions, of which every receiver takes its
-solid angle's share at most; visibility only lowers it. So sum over receivers <= P_S.
+**Bound** (Smits et al. 1994 bound cluster transfers by their bounding volumes): the power a
+cluster receiver takes from one link is at most Phi pi r_R^2, the flux through the cross-section
+of its bounding sphere (kappa enforces it), and a source sends P_S over the sphere of directions,
+so the links of one source deliver about P_S in all. The two expansions are exact on average,
+not pointwise bounds: measured in a closed generated room of 1009 triangles (all light
+absorbed, exact absorbed/emitted = 1), absorbed/emitted is 1.018 at eps 1e-3 and 1.009 at 1e-4
+with clustering, 1.000 without; the earlier isotropic source with a first-order receiver fit was
+a strict bound but lost 25% of the light (0.75 at eps 1e-3).
 
 A link the refinement could not open because the link budget ran out is evaluated with the
 distance floored at r_R + r_S (a self-link at 2 r), which keeps it finite and bounded.
@@ -118,7 +127,9 @@ class Clustering:
         return np.einsum("nk,nkj->nj", b, v), nodes.normals[tri_node]
 
     def evaluate(self, rcv, src, nodes) -> ClusterLinks:
-        """Visibility of new cluster links (n_rays rays each; facing-away samples count as hidden)."""
+        """Visibility of new cluster links: the kernel-weighted unoccluded fraction
+        sum K V / sum K of n_rays random point pairs, K = max(cos_r, 0) max(cos_s, 0) / r^2
+        (as for element links, :mod:`hradio.visibility`); 1 where no sample pair faces."""
         n = len(rcv)
         if n == 0:
             return ClusterLinks(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
@@ -126,23 +137,38 @@ class Clustering:
         p, n_p = self._sample_points(rcv, nodes, k)
         q, n_q = self._sample_points(src, nodes, k)
         d = q - p
-        facing = (np.einsum("ij,ij->i", n_p, d) > 0) & (np.einsum("ij,ij->i", n_q, d) < 0)
+        r2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-300)
+        K = np.maximum(np.einsum("ij,ij->i", n_p, d), 0.0) * np.maximum(-np.einsum("ij,ij->i", n_q, d), 0.0) / (r2 * r2)
+        facing = K > 0
         vis = np.zeros(n * k, dtype=bool)
         if facing.any():
             vis[facing] = self.visibility.visible(p[facing], n_p[facing], q[facing], n_q[facing])
-        return ClusterLinks(np.asarray(rcv, np.int64), np.asarray(src, np.int64), vis.reshape(n, k).mean(axis=1))
+        seen = (K * vis).reshape(n, k).sum(axis=1)
+        total = K.reshape(n, k).sum(axis=1)
+        H = np.where(total > 0, seen / np.where(total > 0, total, 1.0), 1.0)
+        return ClusterLinks(np.asarray(rcv, np.int64), np.asarray(src, np.int64), H)
 
     # ---------------------------------------------------------------- power and transfer
-    def powers(self, nodes, B):
-        """Exitant power [W] of every cluster (sums over its patch range) and of element nodes."""
-        P_patch = B[: self.n_patches] * nodes.areas[: self.n_patches, None]
-        cs = np.concatenate([np.zeros((1, 3)), np.cumsum(P_patch[self.ct.order], axis=0)])
+    def _cluster_sums(self, values):
+        """Sums of per-patch ``values`` (n_patches, ...) over every cluster's patch range."""
+        v = values[self.ct.order]
+        cs = np.concatenate([np.zeros((1,) + v.shape[1:]), np.cumsum(v, axis=0)])
         return cs[self.ct.stop] - cs[self.ct.start]
+
+    def powers(self, nodes, B):
+        """Exitant power [W] (n_clusters, 3) of every cluster: sum over its patches of A B."""
+        return self._cluster_sums(B[: self.n_patches] * nodes.areas[: self.n_patches, None])
+
+    def moments(self, nodes, B):
+        """(n_clusters, 3 channels, 3) sum over a cluster's patches of A B n."""
+        a = nodes.areas[: self.n_patches, None, None]
+        return self._cluster_sums(a * B[: self.n_patches, :, None] * nodes.normals[: self.n_patches, None, :])
 
     def _transfer(self, links: ClusterLinks, nodes, B, Bx=None):
         """Flux density Phi (n, 3), direction w (n, 3), receiver flags and geometry. A cluster
-        source radiates its power (from the area-mean ``B``), an element source its exposed
-        radiosity ``Bx`` (default ``B``; see :mod:`hradio.exposure`)."""
+        source radiates I(v) = (P - |M|) / (4 pi) + max(M . v, 0) / pi towards v (from its power
+        P, from the area-mean ``B``, and moment M = sum A B n), an element source its exposed
+        radiosity ``Bx`` (default ``B``; see :mod:`hradio.exposure`) as a Lambertian surface."""
         cr, c_R, r_R, a_R = self._ends(links.receiver, nodes)
         cs_, c_S, r_S, a_S = self._ends(links.source, nodes)
         dv = c_S - c_R
@@ -153,8 +179,13 @@ class Clustering:
         # transfer finite and, with kappa, within the cross-section bound
         d = np.maximum(dist, r_R + r_S)
         I = np.empty((links.n_links, 3))
-        Pc = self.powers(nodes, B)
-        I[cs_] = Pc[cluster_index(links.source[cs_])] / (4 * np.pi)
+        if cs_.any():
+            ci = cluster_index(links.source[cs_])
+            P = self.powers(nodes, B)[ci]
+            M = self.moments(nodes, B)[ci]  # (m, 3 channels, 3)
+            Mn = np.linalg.norm(M, axis=2)
+            towards = np.maximum(-np.einsum("mcj,mj->mc", M, w[cs_]), 0.0)  # M . (-w)
+            I[cs_] = np.maximum(P - Mn, 0.0) / (4 * np.pi) + towards / np.pi
         e = links.source[~cs_]
         cos_s = np.maximum(-np.einsum("ij,ij->i", nodes.normals[e], w[~cs_]), 0.0)
         I[~cs_] = (B if Bx is None else Bx)[e] * (nodes.areas[e] * cos_s / np.pi)[:, None]
@@ -187,20 +218,31 @@ class Clustering:
             aproj = self._aproj(L, w, cr, nodes)[cr]
             kappa = np.minimum(1.0, np.pi * r_R[cr] ** 2 / np.maximum(aproj, 1e-300))
             m = self.ct.n_clusters
+            wc = w[cr]
+            # irradiance at normal n from flux f along w: f max(n . w, 0), expanded to second
+            # order in Legendre polynomials (1/4 + (n.w)/2 + 5/16 P2(n.w)): summed over links it
+            # is c0 + c1 . n + n^T C2 n
             c0 = np.zeros((m, 3))
             c1 = np.zeros((m, 3, 3))
-            for c in range(3):
+            c2 = np.zeros((m, 3, 6))  # xx yy zz xy xz yz
+            pairs = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)]
+            for c in range(3):  # colour channels
                 f = kappa * Phi[cr, c]
-                c0[:, c] = np.bincount(ci, weights=f / 4.0, minlength=m)
+                c0[:, c] = np.bincount(ci, weights=f * (1 / 4 - 5 / 32), minlength=m)
                 for a in range(3):
-                    c1[:, c, a] = np.bincount(ci, weights=f * w[cr, a] / 2.0, minlength=m)
+                    c1[:, c, a] = np.bincount(ci, weights=f * wc[:, a] / 2.0, minlength=m)
+                for q, (a, b) in enumerate(pairs):
+                    scale = 15 / 32 if a == b else 2 * 15 / 32
+                    c2[:, c, q] = np.bincount(ci, weights=f * scale * wc[:, a] * wc[:, b], minlength=m)
             for lev in range(1, int(self.ct.level.max()) + 1):  # push down the cluster levels
                 idx = np.nonzero(self.ct.level == lev)[0]
                 c0[idx] += c0[self.ct.parent[idx]]
                 c1[idx] += c1[self.ct.parent[idx]]
+                c2[idx] += c2[self.ct.parent[idx]]
             pc = self.patch_cluster
             n_p = nodes.normals[: self.n_patches]
-            Hp = np.maximum(c0[pc] + np.einsum("pca,pa->pc", c1[pc], n_p), 0.0)
+            quad = np.stack([n_p[:, a] * n_p[:, b] for a, b in pairs], axis=1)  # (p, 6)
+            Hp = np.maximum(c0[pc] + np.einsum("pca,pa->pc", c1[pc], n_p) + np.einsum("pcq,pq->pc", c2[pc], quad), 0.0)
             if exposure is not None:
                 Hp *= exposure[: self.n_patches, None]
             H[: self.n_patches] += Hp

@@ -108,6 +108,75 @@ class _Hierarchy:
         w[back] = w[back][:, [0, 2, 1, 3]]
         return w
 
+    def final_gather(self, links: Links, *, max_pairs: int) -> int:
+        """Flatten links onto the leaves below their receivers (the final gather); returns the
+        number of (leaf, link) pairs made.
+
+        A link r <- s at an inner receiver r gives each leaf l below r the irradiance
+        F_ls H_rs e_l k_rs S_rs, with F_ls the leaf's own unoccluded form factor to s (the
+        link kernel's quadrature), H_rs the link's visibility, e the exposures and
+        k_rs = sum_l A_l F_ls / sum_l A_l F_ls e_l (the link's power stays on the exposed leaves,
+        k = 1 where nothing is buried): the leaf
+        gathers with its own geometry instead of an inherited share, so leaf closure
+        sum_s F_ls = 1 holds in an enclosure whatever the mix of link levels. Links whose
+        receiver has the fewest leaves are flattened first, up to ``max_pairs`` pairs; the others
+        keep the child-weighted push. Sweeps use it from now on (see :meth:`_gather_plan`)."""
+        from ..formfactor import triangle_form_factors
+        from ..segments import segment_arange
+
+        t = self.tree
+        n = t.n_nodes
+        leaf = t.first_child < 0
+        count = leaf.astype(np.int64)  # leaves below each node
+        for L in range(t.max_level, 0, -1):  # bottom-up over levels
+            idx = np.nonzero(t.level == L)[0]
+            np.add.at(count, t.parent[idx], count[idx])
+        r = links.receiver
+        inner = np.nonzero(~leaf[r])[0]
+        order = inner[np.argsort(count[r[inner]], kind="stable")]
+        allowed = order[np.cumsum(count[r[order]]) <= max_pairs]
+        flat = np.zeros(links.n_links, dtype=bool)
+        flat[allowed] = True
+        self._final = None
+        if not flat.any():
+            return 0
+        fl = np.nonzero(flat)[0]
+        by_rcv = fl[np.argsort(r[fl], kind="stable")]
+        per = np.bincount(r[fl], minlength=n)
+        first = np.cumsum(per) - per
+        leaves = np.nonzero(leaf)[0]
+        parts_leaf, parts_link = [], []
+        node = t.parent[leaves]
+        while True:  # walk up: one ancestor level per step
+            up = node >= 0
+            if not up.any():
+                break
+            lv, a = leaves[up], node[up]
+            k = per[a]
+            parts_leaf.append(np.repeat(lv, k))
+            parts_link.append(by_rcv[np.repeat(first[a], k) + segment_arange(k)])
+            node = np.where(up, t.parent[np.maximum(node, 0)], -1)
+        pl = np.concatenate(parts_leaf)
+        pk = np.concatenate(parts_link)
+        F = np.empty(len(pl))
+        step = 1 << 20
+        for b in range(0, len(pl), step):  # batches of pairs, each one set of kernel launches
+            e = min(len(pl), b + step)
+            F[b:e] = triangle_form_factors(self.nodes.vertices[pl[b:e]], self.nodes.vertices[links.source[pk[b:e]]],
+                                           near_rtol=LINK_NEAR_RTOL)
+        # exposure: the link's visibility already counts rays from buried points as blocked, so
+        # its power goes to the exposed leaves, F_ls e_l k with k per link keeping the leaves'
+        # own total sum A_l F_ls (k = 1 where nothing is buried)
+        A = self.nodes.areas[pl]
+        el = self.exposure[pl]
+        total = np.bincount(pk, weights=A * F, minlength=links.n_links)
+        exposed = np.bincount(pk, weights=A * F * el, minlength=links.n_links)
+        k = np.where(exposed > 0, total / np.where(exposed > 0, exposed, 1.0), 0.0)
+        weight = F * el * k[pk] / links.unoccluded[pk]  # the sweep multiplies by F_l S_l = F0_l H_l S_l
+        self._final = {"key": (id(links), links.n_links, n), "flat": flat, "leaf": pl, "link": pk, "weight": weight}
+        self._plan_key = None
+        return int(len(pl))
+
     def _gather_plan(self, links: Links):
         """How the sweep gathers: c_l = F_l S_l, then (target node, link, weight) entries.
 
@@ -144,16 +213,26 @@ class _Hierarchy:
         # receivers
         r = links.receiver
         fc = fc_all[r]
-        inner = np.nonzero(fc >= 0)[0]
+        final = getattr(self, "_final", None)
+        if final is not None and final["key"] != key:
+            final = self._final = None  # links or tree changed since the final gather
+        flat = final["flat"] if final is not None else np.zeros(n_l, dtype=bool)
+        inner = np.nonzero((fc >= 0) & ~flat)[0]
         kids = fc[inner, None] + np.arange(4)  # (m, 4)
         cw = self._slots(r[inner], links.child_weight[inner]) * self.exposure[kids]
         total = cw.sum(axis=1, keepdims=True)
         w = np.where(total > 0, 4.0 * cw / np.where(total > 0, total, 1.0), self.push_weight[kids])
         delta = (w - self.push_weight[kids]).ravel()
         keep = delta != 0
-        target = np.concatenate([r, kids.ravel()[keep]])
-        link = np.concatenate([np.arange(n_l), np.repeat(inner, 4)[keep]])
-        weight = np.concatenate([np.ones(n_l), delta[keep]])
+        own = np.nonzero(~flat)[0]
+        target = [r[own], kids.ravel()[keep]]
+        link = [own, np.repeat(inner, 4)[keep]]
+        weight = [np.ones(len(own)), delta[keep]]
+        if final is not None:
+            target.append(final["leaf"])
+            link.append(final["link"])
+            weight.append(final["weight"])
+        target, link, weight = np.concatenate(target), np.concatenate(link), np.concatenate(weight)
         self._plan_key = key
         self._plan = (src_link, src_node, src_coef, target, link, weight)
         return self._plan
@@ -221,6 +300,9 @@ def _initial_links(h: _Hierarchy, visibility, n_rays, scale):
 LINKS_PER_PATCH_AT_1E3 = 190.0
 #: Bytes per link during refinement (arrays plus the evaluation temporaries), measured.
 BYTES_PER_LINK = 700.0
+#: Bytes per (leaf, link) pair of the final gather (index, link, weight, and the gather's
+#: temporaries in the sweeps).
+BYTES_PER_FINAL_PAIR = 40.0
 #: Default memory the links may use: half the free memory, at most this (4 GiB), so that large
 #: scenes stay within about 8 GiB in all on a workstation.
 DEFAULT_MEMORY_LIMIT = 4 << 30
@@ -253,6 +335,8 @@ def solve_hierarchical(
     oracle: str = "bf",
     clustering: bool | None = None,
     exposure: bool = True,
+    final_gather: bool = True,
+    max_final_pairs: int | None = None,
     link_budget: int | None = None,
     memory_limit: int | None = None,
     callback=None,
@@ -290,6 +374,14 @@ def solve_hierarchical(
         (:mod:`hradio.exposure`), so that surfaces buried inside solids (a floor under a box)
         stay dark and their share of the light lands on the exposed part (default True;
         ``EXPOSURE_SAMPLES`` rays per node). False gives Hanrahan et al.'s plain push.
+    final_gather : bool
+        After the refinement has converged, let every leaf gather over the links of its
+        ancestors with its own form factors (:meth:`_Hierarchy.final_gather`) and sweep again
+        (default True): leaf closure then holds in enclosures (the furnace is exact) and
+        elements do not inherit their parent's geometry.
+    max_final_pairs : int, optional
+        (leaf, link) pairs the final gather may make (about 40 bytes each); default: what a
+        quarter of ``memory_limit`` holds. Links with the fewest leaves below go first.
     link_budget : int, optional
         Stop refining once the links (element and cluster) exceed this count; the solution is
         then completed with the links made so far and ``status`` is ``"budget"``. Default: as
@@ -318,7 +410,12 @@ def solve_hierarchical(
 
         limit = memory_limit if memory_limit is not None else min(available_memory() // 2, DEFAULT_MEMORY_LIMIT)
         link_budget = max(1000, int(limit / BYTES_PER_LINK))
-    seconds = {"initial_links": 0.0, "refine": 0.0, "links": 0.0, "solve": 0.0}
+    if max_final_pairs is None:
+        from .dense import available_memory
+
+        limit = memory_limit if memory_limit is not None else min(available_memory() // 2, DEFAULT_MEMORY_LIMIT)
+        max_final_pairs = max(0, int(limit / 4 / BYTES_PER_FINAL_PAIR))
+    seconds = {"initial_links": 0.0, "refine": 0.0, "links": 0.0, "solve": 0.0, "final_gather": 0.0}
     t_start = time.perf_counter()
     visibility = Visibility(scene, seed=seed)
     sampler = Exposure(scene, visibility, seed=seed) if exposure else None
@@ -441,6 +538,17 @@ def solve_hierarchical(
         if passes >= max_refinements:
             status = "converged"
             break
+    n_final_pairs = 0
+    if final_gather and status in ("converged", "budget"):
+        t0 = time.perf_counter()
+        n_final_pairs = h.final_gather(links, max_pairs=max_final_pairs)
+        seconds["final_gather"] = time.perf_counter() - t0
+        if n_final_pairs:
+            kept = status
+            t0 = time.perf_counter()
+            if solve_sweeps():
+                status = kept
+            seconds["solve"] += time.perf_counter() - t0
     bar.close()
     seconds["refine"] -= seconds["links"]
     seconds["total"] = time.perf_counter() - t_start
@@ -464,6 +572,7 @@ def solve_hierarchical(
         "n_initial_links": n_initial,
         "n_rays": visibility.rays_traced + (0 if sampler is None else sampler.rays_traced),
         "n_exposure_rays": 0 if sampler is None else sampler.rays_traced,
+        "n_final_gather_pairs": n_final_pairs,
         "refinement_passes": passes,
         "iterations": iterations,
         "residuals": residuals,
@@ -487,7 +596,7 @@ def solve_hierarchical(
                    exposure=None if sampler is None else h.exposure[leaves],
                    options={"eps": eps, "min_area": min_area, "rtol": rtol, "max_iterations": max_iterations,
                             "n_rays": n_rays, "seed": seed, "oracle": oracle, "clustering": bool(clustering),
-                            "exposure": bool(exposure),
+                            "exposure": bool(exposure), "final_gather": bool(final_gather),
                             "link_budget": link_budget})
     sol._links = links
     sol._cluster_links = None if cl is None else cl.links
