@@ -6,9 +6,9 @@
 ``python -m validation references [--suite quick|full] [--case NAME ...]``
     Recompute the cached Mitsuba references of the cases (image, and per-element where the case
     has one) and overwrite the cache entries.
-``python -m validation sweep CASE -o DIR [--max-edge X ... | --eps X ...] [--spp N ...]``
-    Error against seconds for hradio (mesh resolutions) and Mitsuba (spp): DIR/sweep.png and
-    DIR/sweep.json, and the table printed.
+``python -m validation sweep CASE -o DIR [--method M ...] [--max-edge X ...] [--eps X ...] [--spp N ...]``
+    Error against seconds for hradio's dense solver (mesh resolutions), its hierarchical solver
+    (eps) and Mitsuba (spp): DIR/sweep.png and DIR/sweep.json, and the table printed.
 """
 
 from __future__ import annotations
@@ -69,7 +69,8 @@ def main(argv=None) -> int:
                        help="hradio refinement thresholds (hierarchical method)")
     sweep.add_argument("--spp", type=int, action="append", help="Mitsuba spp values")
     sweep.add_argument("--reference-spp", type=int, default=None)
-    sweep.add_argument("--method", choices=("dense", "hierarchical"), default=None)
+    sweep.add_argument("--method", choices=("dense", "hierarchical"), action="append",
+                       help="hradio method to sweep (repeatable; default both)")
     sweep.add_argument("--no-progress", action="store_true")
 
     args = parser.parse_args(argv)
@@ -92,11 +93,11 @@ def main(argv=None) -> int:
             print(f"{case.name}: references written")
         return 0
 
-    from .sweep import DEFAULT_SPPS, format_table, run_sweep
+    from .sweep import DEFAULT_METHODS, DEFAULT_SPPS, format_table, run_sweep
 
     table = run_sweep(case_registry.CASES[args.case], args.output, max_edges=args.max_edge,
                       eps_values=args.eps, spps=args.spp or DEFAULT_SPPS, reference_spp=args.reference_spp,
-                      method=args.method, progress=progress)
+                      methods=tuple(args.method or DEFAULT_METHODS), progress=progress)
     print(format_table(table))
     return 0
 

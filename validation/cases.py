@@ -62,6 +62,10 @@ class Case:
     non_diffuse: str = "albedo"
     #: Keyword arguments of ``hradio.solve`` (method, max_edge, rtol, ...).
     solve_options: dict = dataclasses.field(default_factory=dict)
+    #: Method name -> extra ``hradio.solve`` options used whenever that method runs the case
+    #: (its own or ``--method``), e.g. the hierarchical ``eps`` that gives about as many
+    #: elements as the dense ``max_edge``.
+    method_options: dict = dataclasses.field(default_factory=dict)
     #: ``Solution.render`` mode and samples per pixel. 64, not hradio's default 4: with 4 the
     #: coverage of a pixel on an edge between two surfaces is quantised to 1/4 and its error
     #: (up to 1/8 of the contrast) shows as CIEDE2000 lines along every edge, which is

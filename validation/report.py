@@ -98,7 +98,8 @@ def result_record(result) -> dict:
     return json_safe({
         "name": case.name, "scene": case.scene, "passed": result.passed,
         "resolution": case.resolution, "reference_spp": case.reference_spp,
-        "element_samples": case.element_samples, "solve_options": case.solve_options,
+        "element_samples": case.element_samples,
+        "solve_options": result.solve_options or case.solve_options,
         "metrics": result.metrics, "checks": result.checks, "stats": result.stats,
         "timings": result.timings, "images": result.images, "error": result.error,
     })
@@ -126,7 +127,7 @@ def _case_html(result) -> str:
     parts = [f'<section><h2 class="{verdict}">{e(case.name)}: {verdict.upper()}</h2>',
              f"<p>{e(case.description)}</p>",
              f"<p>Scene <code>{e(case.scene)}</code>, reference {case.reference_spp} spp, "
-             f"hradio options <code>{e(json.dumps(case.solve_options))}</code>.</p>"]
+             f"hradio options <code>{e(json.dumps(result.solve_options or case.solve_options))}</code>.</p>"]
     if result.error:
         parts.append(f"<pre class='fail'>{e(result.error)}</pre>")
     if result.images:

@@ -41,6 +41,8 @@ class CaseResult:
     images: dict = dataclasses.field(default_factory=dict)
     #: Traceback text when the case could not run.
     error: str | None = None
+    #: The ``hradio.solve`` options the case ran with (method overrides applied).
+    solve_options: dict = dataclasses.field(default_factory=dict)
 
     @property
     def passed(self) -> bool:
@@ -86,7 +88,8 @@ def load_case_scene(case: Case):
 
 
 def solve_options(case: Case, method: str | None = None, **overrides) -> dict:
-    """The case's ``hradio.solve`` keyword arguments, with ``method`` and overrides applied.
+    """The case's ``hradio.solve`` keyword arguments, with ``method``, the case's options for the
+    chosen method (``Case.method_options``) and overrides applied, in that order.
 
     When ``method`` overrides the case's own, options the chosen solver does not take (for
     instance the dense solver's ``max_edge`` under ``hierarchical``) are dropped, so any case runs
@@ -97,10 +100,11 @@ def solve_options(case: Case, method: str | None = None, **overrides) -> dict:
     from hradio.solve import SOLVE_METHODS
 
     options = dict(case.solve_options)
-    options.update(overrides)
     if method is not None:
         options["method"] = method
     chosen = options.get("method")
+    options.update(case.method_options.get(chosen, {}))
+    options.update(overrides)
     solver = SOLVE_METHODS.get(chosen) if chosen else None
     if solver is not None and method is not None:
         accepted = inspect.signature(solver).parameters
@@ -151,7 +155,8 @@ def run_case(case: Case, output_dir, *, method: str | None = None, progress: boo
         result.timings["load"] = time.perf_counter() - clock
 
         clock = time.perf_counter()
-        solution = hradio.solve(scene, **solve_options(case, method))
+        result.solve_options = solve_options(case, method)
+        solution = hradio.solve(scene, **result.solve_options)
         result.timings["solve"] = time.perf_counter() - clock
         result.stats = {"status": getattr(solution, "status", None),
                         "message": getattr(solution, "message", None),

@@ -1,11 +1,13 @@
-"""Error against wall-clock time: hradio over mesh resolutions, Mitsuba over samples per pixel.
+"""Error against wall-clock time: hradio's two solvers over their resolutions, Mitsuba over spp.
 
-For one case, both methods are measured against one high-spp Mitsuba reference of the same
-Scene and sensor (``reference_spp`` samples, by default the larger of 4x the case's and 8x the
+For one case, hradio's dense solver (over ``max_edge``), its hierarchical solver (over ``eps``)
+and Mitsuba's path tracer (over spp) are measured against one high-spp Mitsuba reference of the
+same Scene and sensor (``reference_spp`` samples, by default the larger of 4x the case's and 8x the
 largest swept spp; its own seed; cached): hradio's mean CIEDE2000 at each
 ``max_edge`` (seconds = solve + render), Mitsuba's at each spp (seconds = ``mi.render`` of a fresh
-seed, after a warm-up render so kernel compilation is not counted). The chart ``sweep.png`` plots
-both on log-log axes with the target mean CIEDE2000 of 1.0; ``sweep.json`` holds the table and the
+seed, after a warm-up render so kernel compilation is not counted; hradio's first solve is
+preceded by an untimed warm-up solve for the same reason). The chart ``sweep.png`` plots all
+three on log-log axes with the target mean CIEDE2000 of 1.0; ``sweep.json`` holds the table and the
 seconds each method needs to reach the target, interpolated linearly in log(seconds) against
 log(error) between the two measurements that straddle it (the first crossing), or ``"not
 reached"``.
@@ -27,7 +29,9 @@ TARGET_DELTA_E = 1.0
 #: Default hradio max_edge values, as fractions of the scene's bounding-box diagonal.
 DEFAULT_EDGE_FRACTIONS = (1 / 4, 1 / 8, 1 / 16, 1 / 32)
 #: Default refinement thresholds swept for the hierarchical solver (hradio.solve's ``eps``).
-DEFAULT_EPS_VALUES = (1e-3, 3e-4, 1e-4, 3e-5)
+DEFAULT_EPS_VALUES = (3e-4, 1e-4, 3e-5, 1e-5, 3e-6)
+#: hradio methods swept by default.
+DEFAULT_METHODS = ("dense", "hierarchical")
 #: Default Mitsuba samples per pixel.
 DEFAULT_SPPS = (1, 4, 16, 64, 256, 1024)
 #: Seed base of the reference (the sweep's own renders use other seeds).
@@ -54,14 +58,14 @@ def seconds_to_target(seconds, errors, target: float = TARGET_DELTA_E):
 
 
 def run_sweep(case: Case, output_dir, *, max_edges=None, eps_values=None, spps=DEFAULT_SPPS,
-              reference_spp: int | None = None, method: str | None = None,
+              reference_spp: int | None = None, methods=DEFAULT_METHODS,
               progress: bool = True) -> dict:
     """Run the sweep for ``case``; write ``sweep.png`` and ``sweep.json`` into ``output_dir`` and
     return the table (see the module docstring).
 
-    hradio's resolution is swept through ``max_edge`` (dense solver; default fractions of the
-    scene diagonal) or, when the case's method (or ``method``) is ``hierarchical``, through the
-    refinement threshold ``eps`` (default :data:`DEFAULT_EPS_VALUES`).
+    For each of ``methods``: the dense solver is swept through ``max_edge`` (default fractions of
+    the scene diagonal), the hierarchical one through the refinement threshold ``eps`` (default
+    :data:`DEFAULT_EPS_VALUES`).
     """
     import hradio
     import mitsuba as mi
@@ -74,13 +78,9 @@ def run_sweep(case: Case, output_dir, *, max_edges=None, eps_values=None, spps=D
     output_dir = Path(output_dir)
     output_dir.mkdir(parents=True, exist_ok=True)
     scene = load_case_scene(case)
-    hierarchical = solve_options(case, method).get("method") == "hierarchical"
-    if hierarchical:
-        setting = "eps"
-        values = list(eps_values or DEFAULT_EPS_VALUES)
-    else:
-        setting = "max_edge"
-        values = list(max_edges or [scene.scale * f for f in DEFAULT_EDGE_FRACTIONS])
+    for method in methods:
+        if method not in ("dense", "hierarchical"):
+            raise ValueError(f"sweep: unknown method {method!r} (dense or hierarchical)")
     # The reference must be much quieter than the best sweep point it judges.
     reference_spp = reference_spp or max(4 * case.reference_spp, 8 * max(spps))
     truth = reference(scene, case.sensor, spp=reference_spp, seed=REFERENCE_SEED,
@@ -88,15 +88,22 @@ def run_sweep(case: Case, output_dir, *, max_edges=None, eps_values=None, spps=D
     mask = emitter_mask(scene, case.sensor)
 
     hradio_rows = []
-    for value in tqdm(values, desc="hradio sweep", disable=not progress):
-        clock = time.perf_counter()
-        solution = hradio.solve(scene, **solve_options(case, method, **{setting: float(value)}))
-        image = solution.render(case.sensor, mode=case.render_mode, spp=case.render_spp)
-        seconds = time.perf_counter() - clock
-        error = m.image_metrics(image, truth, emitter_mask=mask).delta_e_mean
-        hradio_rows.append({"setting": setting, "value": float(value),
-                            "n_elements": int(len(solution.radiosity)),
-                            "seconds": seconds, "delta_e_mean": error})
+    for method in methods:  # a handful of solver settings each
+        if method == "hierarchical":
+            setting, values = "eps", list(eps_values or DEFAULT_EPS_VALUES)
+        else:
+            setting, values = "max_edge", list(max_edges or [scene.scale * f for f in DEFAULT_EDGE_FRACTIONS])
+        warm = solve_options(case, method, **{setting: float(values[0])})
+        hradio.solve(scene, **warm).render(case.sensor, mode=case.render_mode, spp=1)  # compile kernels
+        for value in tqdm(values, desc=f"hradio {method} sweep", disable=not progress):
+            clock = time.perf_counter()
+            solution = hradio.solve(scene, **solve_options(case, method, **{setting: float(value)}))
+            image = solution.render(case.sensor, mode=case.render_mode, spp=case.render_spp)
+            seconds = time.perf_counter() - clock
+            error = m.image_metrics(image, truth, emitter_mask=mask).delta_e_mean
+            hradio_rows.append({"method": method, "setting": setting, "value": float(value),
+                                "n_elements": int(len(solution.radiosity)),
+                                "seconds": seconds, "delta_e_mean": error})
 
     mi_scene = mitsuba_scene(scene)
     sensor = scene_sensor(scene, case.sensor)
@@ -114,9 +121,10 @@ def run_sweep(case: Case, output_dir, *, max_edges=None, eps_values=None, spps=D
         t = seconds_to_target([r["seconds"] for r in rows], [r["delta_e_mean"] for r in rows])
         return "not reached" if t is None else t
 
+    reached = {f"hradio {mth}": reach([r for r in hradio_rows if r["method"] == mth]) for mth in methods}
+    reached["mitsuba"] = reach(mitsuba_rows)
     table = {"case": case.name, "reference_spp": reference_spp, "target_delta_e": TARGET_DELTA_E,
-             "hradio": hradio_rows, "mitsuba": mitsuba_rows,
-             "seconds_to_target": {"hradio": reach(hradio_rows), "mitsuba": reach(mitsuba_rows)}}
+             "hradio": hradio_rows, "mitsuba": mitsuba_rows, "seconds_to_target": reached}
     _write(output_dir, table)
     return table
 
@@ -124,12 +132,12 @@ def run_sweep(case: Case, output_dir, *, max_edges=None, eps_values=None, spps=D
 def format_table(table: dict) -> str:
     """The sweep as plain text."""
     lines = [f"sweep of {table['case']} (reference {table['reference_spp']} spp)",
-             f"{'method':8} {'setting':>16} {'seconds':>10} {'mean dE00':>10}"]
+             f"{'method':20} {'setting':>16} {'elements':>9} {'seconds':>10} {'mean dE00':>10}"]
     for r in table["hradio"]:
-        lines.append(f"{'hradio':8} {r['setting'] + ' ' + format(r['value'], '.4g'):>16} "
-                     f"{r['seconds']:10.3f} {r['delta_e_mean']:10.3f}")
+        lines.append(f"{'hradio ' + r.get('method', ''):20} {r['setting'] + ' ' + format(r['value'], '.4g'):>16} "
+                     f"{r['n_elements']:9d} {r['seconds']:10.3f} {r['delta_e_mean']:10.3f}")
     for r in table["mitsuba"]:
-        lines.append(f"{'mitsuba':8} {'spp ' + str(r['spp']):>16} {r['seconds']:10.3f} "
+        lines.append(f"{'mitsuba':20} {'spp ' + str(r['spp']):>16} {'':>9} {r['seconds']:10.3f} "
                      f"{r['delta_e_mean']:10.3f}")
     for name, t in table["seconds_to_target"].items():
         shown = t if isinstance(t, str) else f"{t:.3f} s"
@@ -148,9 +156,12 @@ def _write(output_dir: Path, table: dict) -> None:
     from .report import _atomic_write_text, save_figure
 
     figure, axes = plt.subplots(figsize=(6.0, 4.5))
-    setting = table["hradio"][0]["setting"] if table["hradio"] else "max_edge"
-    for name, rows, label_key in ((f"hradio (labels: {setting})", table["hradio"], "value"),
-                                  ("Mitsuba path (labels: spp)", table["mitsuba"], "spp")):
+    series = []
+    for method in dict.fromkeys(r.get("method", "") for r in table["hradio"]):
+        rows = [r for r in table["hradio"] if r.get("method", "") == method]
+        series.append((f"hradio {method} (labels: {rows[0]['setting']})", rows, "value"))
+    series.append(("Mitsuba path (labels: spp)", table["mitsuba"], "spp"))
+    for name, rows, label_key in series:
         x = [r["seconds"] for r in rows]
         y = [r["delta_e_mean"] for r in rows]
         axes.loglog(x, y, "o-", label=name)

@@ -164,11 +164,12 @@ class Clustering:
         a = nodes.areas[: self.n_patches, None, None]
         return self._cluster_sums(a * B[: self.n_patches, :, None] * nodes.normals[: self.n_patches, None, :])
 
-    def _transfer(self, links: ClusterLinks, nodes, B, Bx=None):
-        """Flux density Phi (n, 3), direction w (n, 3), receiver flags and geometry. A cluster
-        source radiates I(v) = (P - |M|) / (4 pi) + max(M . v, 0) / pi towards v (from its power
-        P, from the area-mean ``B``, and moment M = sum A B n), an element source its exposed
-        radiosity ``Bx`` (default ``B``; see :mod:`hradio.exposure`) as a Lambertian surface."""
+    def _geometry(self, links: ClusterLinks, nodes) -> dict:
+        """Everything about links that does not depend on the radiosity (cached for the current
+        ``self.links``, which the sweeps reuse until the next refinement pass)."""
+        cached = getattr(self, "_geo", None)
+        if links is self.links and cached is not None and cached["links"] is links:
+            return cached
         cr, c_R, r_R, a_R = self._ends(links.receiver, nodes)
         cs_, c_S, r_S, a_S = self._ends(links.source, nodes)
         dv = c_S - c_R
@@ -178,19 +179,36 @@ class Clustering:
         # self-links (d = 0): the point approximation then uses d >= r_R + r_S, which keeps the
         # transfer finite and, with kappa, within the cross-section bound
         d = np.maximum(dist, r_R + r_S)
+        es = links.source[~cs_]
+        cos_s = np.maximum(-np.einsum("ij,ij->i", nodes.normals[es], w[~cs_]), 0.0)
+        er = links.receiver[~cr]
+        cos_r = np.maximum(np.einsum("ij,ij->i", nodes.normals[er], w[~cr]), 0.0)
+        geo = {"links": links, "cr": cr, "cs": cs_, "r_R": r_R, "a_R": a_R, "r_S": r_S, "w": w, "d": d,
+               "src_cluster": cluster_index(links.source[cs_]), "src_element": es,
+               "src_factor": nodes.areas[es] * cos_s / np.pi, "rcv_element": er, "cos_r": cos_r,
+               "inv_d2": links.visibility / (d * d)}
+        if links is self.links:
+            self._geo = geo
+        return geo
+
+    def _transfer(self, links: ClusterLinks, nodes, B, Bx=None):
+        """Flux density Phi (n, 3), direction w (n, 3), receiver flags and geometry. A cluster
+        source radiates I(v) = (P - |M|) / (4 pi) + max(M . v, 0) / pi towards v (from its power
+        P, from the area-mean ``B``, and moment M = sum A B n), an element source its exposed
+        radiosity ``Bx`` (default ``B``; see :mod:`hradio.exposure`) as a Lambertian surface."""
+        g = self._geometry(links, nodes)
+        cs_, w = g["cs"], g["w"]
         I = np.empty((links.n_links, 3))
         if cs_.any():
-            ci = cluster_index(links.source[cs_])
+            ci = g["src_cluster"]
             P = self.powers(nodes, B)[ci]
             M = self.moments(nodes, B)[ci]  # (m, 3 channels, 3)
-            Mn = np.linalg.norm(M, axis=2)
+            Mn = np.sqrt(np.einsum("mcj,mcj->mc", M, M))
             towards = np.maximum(-np.einsum("mcj,mj->mc", M, w[cs_]), 0.0)  # M . (-w)
             I[cs_] = np.maximum(P - Mn, 0.0) / (4 * np.pi) + towards / np.pi
-        e = links.source[~cs_]
-        cos_s = np.maximum(-np.einsum("ij,ij->i", nodes.normals[e], w[~cs_]), 0.0)
-        I[~cs_] = (B if Bx is None else Bx)[e] * (nodes.areas[e] * cos_s / np.pi)[:, None]
-        Phi = links.visibility[:, None] * I / (d * d)[:, None]
-        return Phi, w, d, cr, r_R, a_R, r_S
+        I[~cs_] = (B if Bx is None else Bx)[g["src_element"]] * g["src_factor"][:, None]
+        Phi = g["inv_d2"][:, None] * I
+        return Phi, w, g["d"], g["cr"], g["r_R"], g["a_R"], g["r_S"]
 
     def _aproj(self, links, w, cr, nodes):
         a = np.empty(links.n_links)
@@ -198,6 +216,33 @@ class Clustering:
         e = links.receiver[~cr]
         a[~cr] = nodes.areas[e] * np.maximum(np.einsum("ij,ij->i", nodes.normals[e], w[~cr]), 0.0)
         return a
+
+    #: Second-order clamped-cosine expansion: max(n . w, 0) ~ 3/32 + (n . w) / 2 + 15/32 (n . w)^2
+    #: (1/4 + x/2 + 5/16 P2(x)), as coefficients of 1, n_a and n_a n_b (xx yy zz xy xz yz).
+    _PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
+
+    def _receiver_basis(self, links, nodes):
+        """(m, 10) kappa-weighted coefficients of the expansion per cluster-receiver link, and
+        (p, 10) the basis 1, n, n n at every patch normal (cached with the geometry)."""
+        g = self._geometry(links, nodes)
+        if "basis" in g:
+            return g["rcv_cluster"], g["basis"], g["patch_basis"]
+        cr, w = g["cr"], g["w"]
+        aproj = self._aproj(links, w, cr, nodes)[cr]
+        kappa = np.minimum(1.0, np.pi * g["r_R"][cr] ** 2 / np.maximum(aproj, 1e-300))
+        wc = w[cr]
+        cols = [np.full(len(wc), 3 / 32)] + [wc[:, a] / 2.0 for a in range(3)]
+        cols += [(15 / 32 if a == b else 2 * 15 / 32) * wc[:, a] * wc[:, b] for a, b in self._PAIRS]
+        basis = kappa[:, None] * np.stack(cols, axis=1)
+        n_p = nodes.normals[: self.n_patches]
+        patch_basis = np.concatenate([np.ones((len(n_p), 1)), n_p,
+                                      np.stack([n_p[:, a] * n_p[:, b] for a, b in self._PAIRS], axis=1)], axis=1)
+        ci = cluster_index(links.receiver[cr])
+        order = np.argsort(ci, kind="stable")
+        first = np.flatnonzero(np.r_[True, ci[order][1:] != ci[order][:-1]]) if len(ci) else np.zeros(0, np.int64)
+        g["rcv_cluster"] = (order, first, ci[order][first])
+        g["basis"], g["patch_basis"] = basis[order], patch_basis
+        return g["rcv_cluster"], g["basis"], patch_basis
 
     def gather(self, nodes, B, n_nodes, *, Bx=None, exposure=None):
         """Irradiance H (n_nodes, 3) that the cluster links deliver to element nodes (``B`` the
@@ -209,40 +254,23 @@ class Clustering:
         if L.n_links == 0:
             return H
         Phi, w, d, cr, r_R, a_R, _ = self._transfer(L, nodes, B, Bx)
-        e = L.receiver[~cr]
-        cosr = np.maximum(np.einsum("ij,ij->i", nodes.normals[e], w[~cr]), 0.0)
+        g = self._geometry(L, nodes)
+        e, cosr = g["rcv_element"], g["cos_r"]
         for c in range(3):
             H[:, c] += np.bincount(e, weights=Phi[~cr, c] * cosr, minlength=n_nodes)
         if cr.any():
-            ci = cluster_index(L.receiver[cr])
-            aproj = self._aproj(L, w, cr, nodes)[cr]
-            kappa = np.minimum(1.0, np.pi * r_R[cr] ** 2 / np.maximum(aproj, 1e-300))
+            (order, first, owner), basis, patch_basis = self._receiver_basis(L, nodes)
             m = self.ct.n_clusters
-            wc = w[cr]
-            # irradiance at normal n from flux f along w: f max(n . w, 0), expanded to second
-            # order in Legendre polynomials (1/4 + (n.w)/2 + 5/16 P2(n.w)): summed over links it
-            # is c0 + c1 . n + n^T C2 n
-            c0 = np.zeros((m, 3))
-            c1 = np.zeros((m, 3, 3))
-            c2 = np.zeros((m, 3, 6))  # xx yy zz xy xz yz
-            pairs = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)]
+            # irradiance at normal n from flux f along w: f max(n . w, 0) in the second-order
+            # expansion; summed over a cluster's links (sorted by cluster): coefficients of 1, n, n n
+            coef = np.zeros((m, 3, basis.shape[1]))
+            flux = Phi[cr][order]
             for c in range(3):  # colour channels
-                f = kappa * Phi[cr, c]
-                c0[:, c] = np.bincount(ci, weights=f * (1 / 4 - 5 / 32), minlength=m)
-                for a in range(3):
-                    c1[:, c, a] = np.bincount(ci, weights=f * wc[:, a] / 2.0, minlength=m)
-                for q, (a, b) in enumerate(pairs):
-                    scale = 15 / 32 if a == b else 2 * 15 / 32
-                    c2[:, c, q] = np.bincount(ci, weights=f * scale * wc[:, a] * wc[:, b], minlength=m)
+                coef[owner, c] = np.add.reduceat(flux[:, c, None] * basis, first, axis=0)
             for lev in range(1, int(self.ct.level.max()) + 1):  # push down the cluster levels
                 idx = np.nonzero(self.ct.level == lev)[0]
-                c0[idx] += c0[self.ct.parent[idx]]
-                c1[idx] += c1[self.ct.parent[idx]]
-                c2[idx] += c2[self.ct.parent[idx]]
-            pc = self.patch_cluster
-            n_p = nodes.normals[: self.n_patches]
-            quad = np.stack([n_p[:, a] * n_p[:, b] for a, b in pairs], axis=1)  # (p, 6)
-            Hp = np.maximum(c0[pc] + np.einsum("pca,pa->pc", c1[pc], n_p) + np.einsum("pcq,pq->pc", c2[pc], quad), 0.0)
+                coef[idx] += coef[self.ct.parent[idx]]
+            Hp = np.maximum(np.einsum("pcq,pq->pc", coef[self.patch_cluster], patch_basis), 0.0)
             if exposure is not None:
                 Hp *= exposure[: self.n_patches, None]
             H[: self.n_patches] += Hp
