@@ -168,6 +168,9 @@ def _cornell(name, *, resolution, spp, max_edge, element_samples, quick):
         reference_spp=spp,
         element_samples=element_samples,
         solve_options={"method": "dense", "max_edge": max_edge},
+        # the hierarchical eps whose leaf count is about the dense mesh's: 3,941 leaves at the
+        # default 2e-5 against 3,296 elements (quick), 15,503 at 1e-6 against 13,184 (full)
+        method_options={} if quick else {"hierarchical": {"eps": 1e-6}},
         tolerances={
             "delta_e_mean": Tolerance(mean, _MESH_IMAGE.format(
                 mean=mean, spp=spp, noise=f"{0.26 * (1024 / spp) ** 0.5:.2f}")),

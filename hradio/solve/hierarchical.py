@@ -9,14 +9,27 @@ alternates (multigridding, Cohen & Wallace 1993 §7.6):
 1. **refine** all links with the current radiosity, level-synchronously: one pass evaluates the
    oracle on every link, splits the chosen ends (whole-array ``ElementTree.split``), and replaces
    each refined link by four links to the children, evaluated in one batch;
-2. **solve** by Jacobi sweeps of gather + push-pull:
-   gather  H[r] += F_rs B[s] over all links (irradiance [W/m^2] arriving at node r);
-   push    H[child] += H[parent], from the roots down (a node receives what its ancestors gathered);
+2. **solve** by Jacobi sweeps of gather + push-pull (irradiance H [W/m^2], radiosity B):
+   gather  H[r] += F_rs S_rs over all links, S_rs the source's exposed radiosity (the
+           kernel-weighted mean of its children's where it has them), and where r has children
+           each child k gets its share w_k of it (the link's point form factors at the
+           children, times their exposures, normalised so the link's power is kept);
+   push    H[child] += pw_child H[parent], from the roots down, pw the exposure weight
+           (:mod:`hradio.exposure`: buried children get nothing, exposed ones share it);
    leaves  B[leaf] = E[leaf] + rho[leaf] H[leaf];
-   pull    B[node] = sum_children A_c B_c / A_node, from the leaves up;
+   pull    B[node] = sum_children A_c B_c / A_node (and the exposed mean), leaves up;
 
 until the links no longer change and the sweeps have converged (stopping test of
-:mod:`hradio.solve.state`). Initial links join every pair of patches that face each other.
+:mod:`hradio.solve.state`). Initial links join every pair of patches that face each other, or,
+with clustering (:mod:`hradio.solve.clustering`), the root cluster to itself.
+
+3. **final gather**: the converged links are flattened onto the leaves below their receivers,
+   each leaf with its own form factor to the link's source (the link keeps its visibility), and
+   the sweeps run again. An element that gathers over links at several levels then keeps
+   closure (sum_s F_ls = 1 in an enclosure) instead of inheriting its ancestors' averages; this
+   is the final gather pass of hierarchical radiosity practice (Lischinski, Tampieri & Greenberg
+   1993 gather the converged links per pixel; here per leaf).
+
 Python loops run over refinement passes, sweeps and tree levels only.
 """
 
