@@ -54,6 +54,8 @@ MIN_AREA_FRACTION = 1e-5
 LINK_NEAR_RTOL = 1e-3
 #: Scenes with more patches than this are clustered by default.
 CLUSTER_MIN_PATCHES = 512
+#: Stopping tolerance of the sweeps between refinement rounds (the last round meets ``rtol``).
+INTERMEDIATE_RTOL = 1e-3
 #: Default refinement threshold: a link is refined when it may misplace more than this fraction
 #: of the scene's total emitted power.
 DEFAULT_EPS = 2e-5
@@ -463,7 +465,7 @@ def solve_hierarchical(
     passes = 0
     bar = tqdm(desc="hierarchical", disable=not progress, leave=False, unit="pass")
 
-    def solve_sweeps():
+    def solve_sweeps(tol):
         nonlocal iterations, status
         while iterations < max_iterations:  # solver sweeps
             B, Bx = h.sweep(links, None if cl is None else cl.gather(h.nodes, h.B, h.tree.n_nodes, Bx=h.Bx,
@@ -475,15 +477,17 @@ def solve_hierarchical(
             if callback is not None and callback(SolverState(iterations, B, res)):
                 status = "stopped"
                 return False
-            if res <= rtol:
+            if res <= tol:
                 return True
         status = "max_iterations"
         return False
 
     while True:
-        # ---- refinement passes with the current radiosity
+        # ---- refinement passes with the current radiosity. B is fixed during them, so a link
+        # the oracle kept stays kept: only links made since the last solve ("fresh") are tested
         t0 = time.perf_counter()
         changed = False
+        fresh = np.ones(links.n_links, dtype=bool)
         while passes < max_refinements:
             if link_budget is not None and n_all_links() >= link_budget:
                 budget_hit = True
@@ -497,16 +501,24 @@ def solve_hierarchical(
                     new = evaluate_links(er, es, h.nodes.vertices, h.nodes.normals, visibility, n_rays=n_rays,
                                          stream_offset=streams, near_rtol=LINK_NEAR_RTOL, node_exposure=h.exposure)
                     streams += 2 * new.n_links
-                    links = Links.concatenate([links, new.select(new.unoccluded > 0)])
+                    new = new.select(new.unoccluded > 0)
+                    links = Links.concatenate([links, new])
+                    fresh = np.concatenate([fresh, np.ones(new.n_links, dtype=bool)])
                 seconds["links"] += time.perf_counter() - t1
             can_split = h.nodes.areas / 4.0 >= min_area * (1 - 1e-9)
-            refine, split_rcv = oracle_fn(links, h.nodes.areas, h.nodes.reflectance, h.Bx, h.spread, eps=eps,
-                                          total_power=total_power, can_split=can_split,
-                                          n_rays=n_rays)
+            tested = np.nonzero(fresh)[0]
+            sub_refine, sub_split = oracle_fn(links.select(tested), h.nodes.areas, h.nodes.reflectance, h.Bx, h.spread,
+                                              eps=eps, total_power=total_power, can_split=can_split, n_rays=n_rays)
+            refine = np.zeros(links.n_links, dtype=bool)
+            refine[tested] = sub_refine
+            split_rcv = np.zeros(links.n_links, dtype=bool)
+            split_rcv[tested] = sub_split
             room = (link_budget - n_all_links()) // 3  # a refined link becomes four
             if refine.sum() > max(room, 0):  # refine the worst links the budget still allows
                 budget_hit = True
-                worst = np.argsort(-np.where(refine, oracle_fn.last_error, -np.inf), kind="stable")[:max(room, 0)]
+                error = np.full(links.n_links, -np.inf)
+                error[tested] = np.where(sub_refine, oracle_fn.last_error, -np.inf)
+                worst = np.argsort(-error, kind="stable")[:max(room, 0)]
                 refine = np.zeros_like(refine)
                 refine[worst] = True
             if not refine.any() and not cl_changed:
@@ -532,13 +544,17 @@ def solve_hierarchical(
                                  near_rtol=LINK_NEAR_RTOL, node_exposure=h.exposure)
             streams += 2 * new.n_links
             seconds["links"] += time.perf_counter() - t1
-            links = Links.concatenate([links.select(~refine), new.select(new.unoccluded > 0)])
+            new = new.select(new.unoccluded > 0)
+            links = Links.concatenate([links.select(~refine), new])
+            fresh = np.concatenate([np.zeros(int((~refine).sum()), dtype=bool), np.ones(new.n_links, dtype=bool)])
             bar.update(1)
             bar.set_postfix(nodes=h.tree.n_nodes, links=links.n_links)
         seconds["refine"] += time.perf_counter() - t0
-        # ---- solve with the current links
+        # ---- solve with the current links: loosely while refinement goes on (multigridding
+        # only needs the light roughly in place to refine), to rtol once it has stopped
+        final_round = not changed or budget_hit or passes >= max_refinements
         t0 = time.perf_counter()
-        ok = solve_sweeps()
+        ok = solve_sweeps(rtol if final_round else max(rtol, INTERMEDIATE_RTOL))
         seconds["solve"] += time.perf_counter() - t0
         if not ok:
             break
@@ -559,7 +575,7 @@ def solve_hierarchical(
         if n_final_pairs:
             kept = status
             t0 = time.perf_counter()
-            if solve_sweeps():
+            if solve_sweeps(rtol):
                 status = kept
             seconds["solve"] += time.perf_counter() - t0
     bar.close()
