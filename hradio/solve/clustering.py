@@ -14,23 +14,29 @@ Transfer over a cluster link R <- S (centres c_R, c_S, distance d, unit directio
   cluster (a wall: |M| = P) and for a closed convex one seen from afar on average (|M| = 0, the
   isotropic clusters of Sillion 1995), and it conserves P_S over the sphere of directions. An
   element radiates as a Lambertian surface, I = B_s A_s max(n_s . (-w), 0) / pi;
+  A source cluster of at most EXACT_PATCHES patches sums its patches' intensities exactly in the
+  sweeps (the oracle uses the model above);
 - flux density at R [W/m^2 across w]: Phi = H_RS I / d^2, H_RS the kernel-weighted unoccluded
-  fraction of shadow rays between random points of the two ends (as for element links);
+  fraction of shadow rays between random points of the two ends (as for element links), the
+  points on patches drawn in proportion to their exposed area A e (:mod:`hradio.exposure`);
 - an element receiver gets irradiance Phi max(n_R . w, 0); a cluster receiver passes it down to
   the patches below it as kappa Phi g(n_i . w), g the clamped cosine max(x, 0) expanded to second
   order in Legendre polynomials, g(x) = 1/4 + x/2 + 5/16 P2(x) (the irradiance kernel of
   Ramamoorthi & Hanrahan 2001; its mean over orientations is exact, its error at most 0.094
   of the flux, at grazing angles), accumulated over links as c0 + c1 . n + n^T C2 n per cluster,
-  with kappa = min(1, pi r_R^2 / A_proj,R(w)).
+  with kappa = min(1, pi r_R^2 / A_proj,R(w)); a receiver cluster of at most EXACT_PATCHES
+  patches gives each patch its own kappa Phi max(n_i . w, 0) instead, with kappa from its true
+  projected area sum A_i max(n_i . w, 0). A patch's share is scaled by its exposure e.
 
 **Bound** (Smits et al. 1994 bound cluster transfers by their bounding volumes): the power a
 cluster receiver takes from one link is at most Phi pi r_R^2, the flux through the cross-section
 of its bounding sphere (kappa enforces it), and a source sends P_S over the sphere of directions,
-so the links of one source deliver about P_S in all. The two expansions are exact on average,
-not pointwise bounds: measured in a closed generated room of 1009 triangles (all light
-absorbed, exact absorbed/emitted = 1), absorbed/emitted is 1.018 at eps 1e-3 and 1.009 at 1e-4
-with clustering, 1.000 without; the earlier isotropic source with a first-order receiver fit was
-a strict bound but lost 25% of the light (0.75 at eps 1e-3).
+so the links of one source deliver about P_S in all. The far-field model is not a pointwise
+bound, and its error falls as eps opens the links: measured in closed generated rooms (all light
+absorbed, exact absorbed/emitted = 1), 0.94 at eps 1e-3 and 0.98 at 1e-4 (1009 triangles), 0.90
+at 1e-2 and 0.97 at 1e-3 (15997 triangles); without clustering 1.000. The earlier isotropic
+source with a first-order receiver fit was a strict bound but lost 25% of the light (0.75 at eps
+1e-3, 1009 triangles).
 
 A link the refinement could not open because the link budget ran out is evaluated with the
 distance floored at r_R + r_S (a self-link at 2 r), which keeps it finite and bounded.
@@ -54,6 +60,11 @@ from ..segments import segment_arange
 
 #: A cluster link is kept only if the centres are farther apart than this times r_R + r_S.
 ADMISSIBILITY = 1.5
+#: Cluster ends with at most this many patches are evaluated patch by patch in the sweeps
+#: (exact cosines at both ends; larger ones use the flat + isotropic source and the
+#: second-order receiver), within EXACT_ENTRIES (link, patch) entries in all, smallest first.
+EXACT_PATCHES = 64
+EXACT_ENTRIES = 1 << 25
 
 
 def cluster_index(node):
@@ -77,8 +88,14 @@ class ClusterLinks:
 class Clustering:
     """Cluster tree + cluster links of one solve (see the module docstring)."""
 
-    def __init__(self, ct: ClusterTree, n_patches: int, visibility, n_rays: int, seed: int):
+    def __init__(self, ct: ClusterTree, n_patches: int, visibility, n_rays: int, seed: int, *,
+                 patch_weight: np.ndarray | None = None):
+        """``patch_weight``: (n_patches,) sampling weight of each patch for the links' shadow
+        rays, its exposed area A e (default 1 each)."""
         self.ct = ct
+        wgt = np.ones(n_patches) if patch_weight is None else np.asarray(patch_weight, dtype=np.float64)
+        wgt = np.where(wgt > 0, wgt, 1e-300)  # a wholly buried patch is still a valid sample
+        self._sampling_cdf = np.concatenate([[0.0], np.cumsum(wgt[ct.order])])
         self.n_patches = n_patches
         self.visibility = visibility
         self.n_rays = int(n_rays)
@@ -118,8 +135,12 @@ class Clustering:
         tri_node = ids.copy()
         ci = cluster_index(ids[c])
         lo, hi = self.ct.start[ci], self.ct.stop[ci]
-        pick = lo + np.floor(self.rng.random(len(ci)) * (hi - lo)).astype(np.int64)
-        tri_node[c] = self.ct.order[np.minimum(pick, hi - 1)]  # a patch root of the cluster
+        # a patch of the cluster, with probability in proportion to its exposed area A e
+        # (points on buried parts would only carry the burial into the link's visibility)
+        cum = self._sampling_cdf
+        target = cum[lo] + self.rng.random(len(ci)) * (cum[hi] - cum[lo])
+        pick = np.searchsorted(cum, target, side="right") - 1
+        tri_node[c] = self.ct.order[np.clip(pick, lo, hi - 1)]  # a patch root of the cluster
         v = nodes.vertices[tri_node]
         u = self.rng.random((len(ids), 2))
         su = np.sqrt(u[:, 0])
@@ -187,15 +208,58 @@ class Clustering:
                "src_cluster": cluster_index(links.source[cs_]), "src_element": es,
                "src_factor": nodes.areas[es] * cos_s / np.pi, "rcv_element": er, "cos_r": cos_r,
                "inv_d2": links.visibility / (d * d)}
+        geo["exact_src"] = geo["exact_rcv"] = None
         if links is self.links:
+            geo["exact_src"] = self._exact_entries(links.source, -w, nodes, cosine_sign=1.0)
+            geo["exact_rcv"] = self._exact_entries(links.receiver, w, nodes, cosine_sign=1.0)
             self._geo = geo
+        geo["sh2"] = cr.copy()  # cluster receivers served by the second-order expansion
+        if geo["exact_rcv"] is not None:
+            geo["sh2"][geo["exact_rcv"][3]] = False
         return geo
 
-    def _transfer(self, links: ClusterLinks, nodes, B, Bx=None):
+    def _kappa(self, links, nodes):
+        """Per link min(1, pi r_R^2 / A_proj,R(w)): the bounding-sphere cross-section bound of a
+        cluster receiver (1 for element receivers); cached with the geometry."""
+        g = self._geometry(links, nodes)
+        if "kappa" not in g:
+            aproj = self._aproj(links, g["w"], g["cr"], nodes)
+            g["kappa"] = np.where(g["cr"], np.minimum(1.0, np.pi * g["r_R"] ** 2 / np.maximum(aproj, 1e-300)), 1.0)
+        return g["kappa"]
+
+    def _exact_entries(self, ends, direction, nodes, *, cosine_sign):
+        """(link, patch, coefficient, which) for the links whose ``ends`` are clusters of at most
+        EXACT_PATCHES patches: every patch p of the cluster with max(n_p . direction, 0) (times
+        A_p / pi, the Lambertian intensity factor, for sources; the caller scales receivers).
+        ``which``: bool mask of the links covered. None when there are none."""
+        from ..segments import segment_arange
+
+        c = np.nonzero(ends < 0)[0]
+        if c.size == 0:
+            return None
+        ci = cluster_index(ends[c])
+        size = self.ct.stop[ci] - self.ct.start[ci]
+        ok = size <= EXACT_PATCHES
+        c, ci, size = c[ok], ci[ok], size[ok]
+        order = np.argsort(size, kind="stable")
+        order = order[np.cumsum(size[order]) <= EXACT_ENTRIES]
+        c, ci, size = c[order], ci[order], size[order]
+        if c.size == 0:
+            return None
+        link = np.repeat(c, size)
+        patch = self.ct.order[np.repeat(self.ct.start[ci], size) + segment_arange(size)]
+        cos = np.maximum(np.einsum("ij,ij->i", nodes.normals[patch], direction[link]), 0.0)
+        which = np.zeros(len(ends), dtype=bool)
+        which[c] = True
+        return link, patch, cos * nodes.areas[patch] / np.pi, which
+
+    def _transfer(self, links: ClusterLinks, nodes, B, Bx=None, exact=False):
         """Flux density Phi (n, 3), direction w (n, 3), receiver flags and geometry. A cluster
         source radiates I(v) = (P - |M|) / (4 pi) + max(M . v, 0) / pi towards v (from its power
         P, from the area-mean ``B``, and moment M = sum A B n), an element source its exposed
-        radiosity ``Bx`` (default ``B``; see :mod:`hradio.exposure`) as a Lambertian surface."""
+        radiosity ``Bx`` (default ``B``; see :mod:`hradio.exposure`) as a Lambertian surface.
+        ``exact``: source clusters of at most EXACT_PATCHES patches sum their patches'
+        sum A_i B_i max(n_i . v, 0) / pi instead (the sweeps; the oracle uses the model)."""
         g = self._geometry(links, nodes)
         cs_, w = g["cs"], g["w"]
         I = np.empty((links.n_links, 3))
@@ -206,6 +270,10 @@ class Clustering:
             Mn = np.sqrt(np.einsum("mcj,mcj->mc", M, M))
             towards = np.maximum(-np.einsum("mcj,mj->mc", M, w[cs_]), 0.0)  # M . (-w)
             I[cs_] = np.maximum(P - Mn, 0.0) / (4 * np.pi) + towards / np.pi
+        if exact and g["exact_src"] is not None:  # small source clusters: patch by patch
+            link, patch, coef, which = g["exact_src"]
+            for c in range(3):
+                I[which, c] = np.bincount(link, weights=coef * B[patch, c], minlength=links.n_links)[which]
         I[~cs_] = (B if Bx is None else Bx)[g["src_element"]] * g["src_factor"][:, None]
         Phi = g["inv_d2"][:, None] * I
         return Phi, w, g["d"], g["cr"], g["r_R"], g["a_R"], g["r_S"]
@@ -227,9 +295,8 @@ class Clustering:
         g = self._geometry(links, nodes)
         if "basis" in g:
             return g["rcv_cluster"], g["basis"], g["patch_basis"]
-        cr, w = g["cr"], g["w"]
-        aproj = self._aproj(links, w, cr, nodes)[cr]
-        kappa = np.minimum(1.0, np.pi * g["r_R"][cr] ** 2 / np.maximum(aproj, 1e-300))
+        cr, w = g["sh2"], g["w"]
+        kappa = self._kappa(links, nodes)[cr]
         wc = w[cr]
         cols = [np.full(len(wc), 3 / 32)] + [wc[:, a] / 2.0 for a in range(3)]
         cols += [(15 / 32 if a == b else 2 * 15 / 32) * wc[:, a] * wc[:, b] for a, b in self._PAIRS]
@@ -253,11 +320,23 @@ class Clustering:
         L = self.links
         if L.n_links == 0:
             return H
-        Phi, w, d, cr, r_R, a_R, _ = self._transfer(L, nodes, B, Bx)
+        Phi, w, d, cr, r_R, a_R, _ = self._transfer(L, nodes, B, Bx, exact=True)
         g = self._geometry(L, nodes)
         e, cosr = g["rcv_element"], g["cos_r"]
         for c in range(3):
             H[:, c] += np.bincount(e, weights=Phi[~cr, c] * cosr, minlength=n_nodes)
+        if g["exact_rcv"] is not None:  # small receiver clusters: each patch its own cosine
+            link, patch, coef, which = g["exact_rcv"]
+            if "exact_rcv_scale" not in g:
+                cos = coef * np.pi / nodes.areas[patch]  # max(n_p . w, 0)
+                # the cross-section bound with the cluster's true projected area sum A_p cos_p
+                aproj = np.bincount(link, weights=coef * np.pi, minlength=L.n_links)
+                kappa = np.minimum(1.0, np.pi * g["r_R"] ** 2 / np.maximum(aproj, 1e-300))
+                g["exact_rcv_scale"] = cos * kappa[link]
+            scale = g["exact_rcv_scale"] * (1.0 if exposure is None else exposure[patch])
+            for c in range(3):
+                H[:, c] += np.bincount(patch, weights=scale * Phi[link, c], minlength=n_nodes)
+        cr = g["sh2"]  # the other cluster receivers go through the second-order expansion
         if cr.any():
             (order, first, owner), basis, patch_basis = self._receiver_basis(L, nodes)
             m = self.ct.n_clusters

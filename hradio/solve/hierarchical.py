@@ -446,7 +446,8 @@ def solve_hierarchical(
 
         roots = np.arange(h.patches.n_patches)
         cl = Clustering(build_clusters(h.nodes.vertices[roots], h.nodes.areas[roots], h.nodes.normals[roots]),
-                        h.patches.n_patches, visibility, n_rays, seed)
+                        h.patches.n_patches, visibility, n_rays, seed,
+                        patch_weight=h.nodes.areas[roots] * h.exposure[roots])
         links = Links.empty()
         n_initial = 1
     else:
