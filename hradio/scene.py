@@ -268,21 +268,24 @@ class Scene:
         if np.any((side != FRONT) & (side != BACK)):
             raise ValueError("reflectance_at: side must be FRONT (0) or BACK (1)")
         out = self.reflectance[tri, side].copy()
-        shape_of = self.shape_index[tri]
-        for s in np.unique(shape_of):
-            albedos = self._albedos[s] if s < len(self._albedos) else None
-            if albedos is None:
-                continue
-            for sd in (FRONT, BACK):
-                albedo = albedos[sd]
-                if albedo is None or albedo.texture is None:
-                    continue
-                sel = np.nonzero((shape_of == s) & (side == sd))[0]
-                if sel.size == 0:
-                    continue
-                t = tri[sel]
-                uv, p = _interpolate(self.uvs[t], self.vertices[t], bary[sel])
-                out[sel] = albedo.eval(uv, p, self.normals[t])
+        textured = np.zeros((len(self.shapes), 2), dtype=bool)  # (shape, side) with a texture
+        for k, albedos in enumerate(self._albedos[: len(self.shapes)]):
+            if albedos is not None:
+                textured[k] = [a is not None and a.texture is not None for a in albedos]
+        key = self.shape_index[tri].astype(np.int64) * 2 + side
+        hit = np.nonzero(textured.ravel()[key])[0]
+        if hit.size == 0:
+            return out
+        # group the textured points by (shape, side) with one sort, then one call per group
+        order = hit[np.argsort(key[hit], kind="stable")]
+        groups, first = np.unique(key[order], return_index=True)
+        bounds = np.append(first, len(order))
+        for g, a, b in zip(groups, bounds[:-1], bounds[1:]):  # textured (shape, side) groups
+            sel = order[a:b]
+            albedo = self._albedos[g // 2][g % 2]
+            t = tri[sel]
+            uv, p = _interpolate(self.uvs[t], self.vertices[t], bary[sel])
+            out[sel] = albedo.eval(uv, p, self.normals[t])
         return out
 
     # ---------------------------------------------------------------- export

@@ -62,9 +62,10 @@ from ..segments import segment_arange
 ADMISSIBILITY = 1.5
 #: Cluster ends with at most this many patches are evaluated patch by patch in the sweeps
 #: (exact cosines at both ends; larger ones use the flat + isotropic source and the
-#: second-order receiver), within EXACT_ENTRIES (link, patch) entries in all, smallest first.
+#: second-order receiver), within EXACT_ENTRIES (link, patch) entries per end in all, smallest
+#: first (8M: about 270 MB each for sources and receivers).
 EXACT_PATCHES = 64
-EXACT_ENTRIES = 1 << 25
+EXACT_ENTRIES = 1 << 23
 
 
 def cluster_index(node):
