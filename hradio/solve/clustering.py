@@ -211,8 +211,8 @@ class Clustering:
                "inv_d2": links.visibility / (d * d)}
         geo["exact_src"] = geo["exact_rcv"] = None
         if links is self.links:
-            geo["exact_src"] = self._exact_entries(links.source, -w, nodes, cosine_sign=1.0)
-            geo["exact_rcv"] = self._exact_entries(links.receiver, w, nodes, cosine_sign=1.0)
+            geo["exact_src"] = self._exact_entries(links.source, -w, nodes)
+            geo["exact_rcv"] = self._exact_entries(links.receiver, w, nodes)
             self._geo = geo
         geo["sh2"] = cr.copy()  # cluster receivers served by the second-order expansion
         if geo["exact_rcv"] is not None:
@@ -228,7 +228,7 @@ class Clustering:
             g["kappa"] = np.where(g["cr"], np.minimum(1.0, np.pi * g["r_R"] ** 2 / np.maximum(aproj, 1e-300)), 1.0)
         return g["kappa"]
 
-    def _exact_entries(self, ends, direction, nodes, *, cosine_sign):
+    def _exact_entries(self, ends, direction, nodes):
         """(link, patch, coefficient, which) for the links whose ``ends`` are clusters of at most
         EXACT_PATCHES patches: every patch p of the cluster with max(n_p . direction, 0) (times
         A_p / pi, the Lambertian intensity factor, for sources; the caller scales receivers).
