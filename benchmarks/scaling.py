@@ -34,8 +34,10 @@ options) compiles the kernels first; then the timed phases:
 Beside the actual links (element + cluster) the table prints the a-priori estimate of
 :func:`hradio.solve.hierarchical.estimate` (``eps``, ``clustering=True``).
 
-**Exponents.** Least squares on log-log of total seconds and of links against triangles over the
-sizes that ran (:func:`hierarchical.fit_exponent`), printed with the targets.
+**Exponents.** Least squares on log-log of total seconds and of links against triangles
+(:func:`hierarchical.fit_exponent`), printed with the targets: over the sizes that stayed within
+the link budget (status not ``budget``: a size that stopped at the budget made fewer links than
+``eps`` asked for, which flattens both curves), and over all sizes that ran.
 
 **Mitsuba reference time:** ``mi.render`` of the 16000-triangle room (or, without it in
 ``--sizes``, the largest size; with ``--scene``, that scene) with its ``path`` integrator
@@ -228,16 +230,24 @@ def report(labels, results, args, t_ref: float | None) -> list:
         lines.append(f"peak = ru_maxrss of each size's own process; baseline (runtime + warm-up) "
                      f"{min(r['baseline_kib'] for r in ok) / 1024:.0f} MiB; {ok[0]['threads']} drjit threads")
     lines += notes
-    if len({r["triangles"] for r in ok}) >= 2:
-        tri = [r["triangles"] for r in ok]
-        for name, values in [("total seconds", [r["seconds"]["total"] for r in ok]),
-                             ("links", [r["n_links"] for r in ok])]:
+    # sizes that stopped at the link budget have fewer links (and less work) than eps asked for,
+    # which flattens both curves: the exponents are fitted without them, and over all sizes
+    free = [r for r in ok if r["status"] != "budget"]
+    for label, group in (("sizes within the link budget", free), ("all sizes", ok)):
+        if len({r["triangles"] for r in group}) < 2 or (label == "all sizes" and len(group) == len(free)):
+            continue
+        tri = [r["triangles"] for r in group]
+        for name, values in [("total seconds", [r["seconds"]["total"] for r in group]),
+                             ("links", [r["n_links"] for r in group])]:
             p = fit_exponent(tri, values)
             verdict = "meets" if p <= TARGET_EXPONENT else "MISSES"
-            lines.append(f"{name} ~ triangles^{p:.2f} (least squares on log-log over {len(ok)} sizes, "
+            lines.append(f"{name} ~ triangles^{p:.2f} ({label}: least squares on log-log over {len(group)} sizes, "
                          f"{min(tri)}..{max(tri)} triangles; target <= {TARGET_EXPONENT}: {verdict})")
-    elif not args.scene:
-        lines.append("exponents: need at least two sizes that ran")
+    if len({r["triangles"] for r in ok}) < 2:
+        if not args.scene:
+            lines.append("exponents: need at least two sizes that ran")
+    elif len({r["triangles"] for r in free}) < 2:
+        lines.append("exponents within the link budget: need at least two such sizes")
     return lines
 
 

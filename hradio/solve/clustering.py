@@ -103,6 +103,8 @@ class Clustering:
         self.rng = np.random.default_rng(seed)
         root = np.array([-1])
         self.links = ClusterLinks(root, root, np.ones(1))
+        #: True when the last refine pass left links unopened for lack of link budget.
+        self.budget_limited = False
         self.n_initial = 1
         # the leaf cluster of each patch
         owner, kid = ct.children(np.arange(ct.n_clusters))
@@ -386,6 +388,7 @@ class Clustering:
             allowed = order[np.cumsum(fan[order]) <= max(max_new, 0)]
             keep_open = np.zeros_like(open_)
             keep_open[allowed] = True
+            self.budget_limited = bool((open_ & ~keep_open).any())
             open_ &= keep_open
         if not open_.any():
             return np.zeros(0, np.int64), np.zeros(0, np.int64), False

@@ -498,6 +498,7 @@ def solve_hierarchical(
                 t1 = time.perf_counter()
                 er, es, cl_changed = cl.refine(h.nodes, h.B, h.nodes.reflectance.max(axis=1), Bx=h.Bx, eps=eps,
                                                total_power=total_power, max_new=link_budget - n_all_links())
+                budget_hit |= cl.budget_limited
                 if er.size:
                     new = evaluate_links(er, es, h.nodes.vertices, h.nodes.normals, visibility, n_rays=n_rays,
                                          stream_offset=streams, near_rtol=LINK_NEAR_RTOL, node_exposure=h.exposure)
