@@ -280,12 +280,17 @@ class Scene:
         order = hit[np.argsort(key[hit], kind="stable")]
         groups, first = np.unique(key[order], return_index=True)
         bounds = np.append(first, len(order))
+        touched = np.unique(tri[order])
+        n_touched = np.zeros((self.n_triangles, 3))
+        v = self.vertices[touched]
+        nn = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+        n_touched[touched] = nn / np.maximum(np.linalg.norm(nn, axis=1, keepdims=True), 1e-300)
         for g, a, b in zip(groups, bounds[:-1], bounds[1:]):  # textured (shape, side) groups
             sel = order[a:b]
             albedo = self._albedos[g // 2][g % 2]
             t = tri[sel]
             uv, p = _interpolate(self.uvs[t], self.vertices[t], bary[sel])
-            out[sel] = albedo.eval(uv, p, self.normals[t])
+            out[sel] = albedo.eval(uv, p, n_touched[t])
         return out
 
     # ---------------------------------------------------------------- export
