@@ -30,8 +30,11 @@ MAX_TVERTEX_DEPTH = 8
 
 
 def _keys(group: np.ndarray, points: np.ndarray, quantum: float) -> np.ndarray:
+    """One hashable key per point: its surface (shape, side) and its welded position, as the
+    bytes of 5 int64 (a numpy void scalar: sorting and searching them is one memcmp each)."""
     q = np.round(points / quantum).astype(np.int64)
-    return np.concatenate([group.reshape(-1, 2).astype(np.int64), q], axis=1)
+    k = np.ascontiguousarray(np.concatenate([group.reshape(-1, 2).astype(np.int64), q], axis=1))
+    return k.view(np.dtype((np.void, 5 * 8))).ravel()
 
 
 def vertex_radiosity(
@@ -62,7 +65,7 @@ def vertex_radiosity(
     quantum = WELD_TOLERANCE * max(scale, 1e-30)
     el = np.repeat(np.arange(n), 3)
     keys = _keys(np.repeat(group, 3, axis=0), corners.reshape(-1, 3), quantum)
-    _, vid = np.unique(keys, axis=0, return_inverse=True)
+    unique_keys, vid = np.unique(keys, return_inverse=True)
     vid = vid.ravel()
 
     # --- area-weighted mean over the corners that share a vertex and a surface orientation
@@ -86,17 +89,21 @@ def vertex_radiosity(
     corner_val[order] = num / np.maximum(den, 1e-300)[:, None]
 
     # --- T-vertex anchoring, coarse edges first
-    vertex_keys = keys
     lmax = int(level.max()) if n else 0
     if lmax > 0:
-        corner_val = _anchor_tvertices(corners, normals, group, level, corner_val, vertex_keys, vid,
+        corner_val = _anchor_tvertices(corners, normals, group, level, corner_val, unique_keys, vid,
                                        quantum, cos_crease, lmax)
     return corner_val.reshape(n, 3, C)
 
 
-def _anchor_tvertices(corners, normals, group, level, corner_val, vertex_keys, vid, quantum, cos_crease, lmax):
+def _anchor_tvertices(corners, normals, group, level, corner_val, unique_keys, vid, quantum, cos_crease, lmax):
+    """Move every corner that lies on a coarser element's edge (a T-vertex) to that edge's linear
+    interpolation. ``unique_keys``: the sorted distinct vertex keys, ``vid`` each corner's index
+    among them; a point on an edge finds the corners at its position by one binary search."""
     n = corners.shape[0]
     el_of_corner = np.repeat(np.arange(n), 3)
+    order = np.argsort(vid, kind="stable")  # corners grouped by vertex
+    sv = vid[order]
     for L in range(lmax):  # coarse levels first: an anchored value may anchor finer ones
         rows = np.nonzero(level == L)[0]
         if rows.size == 0:
@@ -108,16 +115,11 @@ def _anchor_tvertices(corners, normals, group, level, corner_val, vertex_keys, v
             pa, pb = corners[rows, a], corners[rows, b]
             pts = pa[:, None, :] + fr[None, :, None] * (pb - pa)[:, None, :]
             qk = _keys(np.repeat(group[rows], len(fr), axis=0), pts.reshape(-1, 3), quantum)
-            allk = np.concatenate([vertex_keys, qk])
-            _, inv = np.unique(allk, axis=0, return_inverse=True)
-            inv = inv.ravel()
-            v_ids, q_ids = inv[: len(vertex_keys)], inv[len(vertex_keys):]
-            # map unique id -> list of corners having it
-            order = np.argsort(v_ids, kind="stable")
-            sv = v_ids[order]
+            pos = np.minimum(np.searchsorted(unique_keys, qk), len(unique_keys) - 1)
+            q_ids = np.where(unique_keys[pos] == qk, pos, -1)  # the vertex at each point, if any
             lo = np.searchsorted(sv, q_ids, side="left")
             hi = np.searchsorted(sv, q_ids, side="right")
-            hit = hi > lo
+            hit = (q_ids >= 0) & (hi > lo)
             if not hit.any():
                 continue
             qi = np.nonzero(hit)[0]
