@@ -58,6 +58,9 @@ def sensor_from_description(desc: dict):
     """A Mitsuba sensor from :func:`describe_sensor`'s dict."""
     import mitsuba as mi
 
+    from .backend import ensure_variant
+
+    ensure_variant()  # a solution loaded from disk may be the first thing to touch Mitsuba
     film = desc["film"]
     rfilter = {"type": film["rfilter"]["type"]}
     if rfilter["type"] == "tent":

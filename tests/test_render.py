@@ -172,3 +172,16 @@ def mi_lookat(origin, target, up):
 
     hradio.backend.ensure_variant()
     return mi.ScalarTransform4f().look_at(origin=list(origin), target=list(target), up=list(up))
+
+
+def test_saved_solution_renders_in_a_fresh_process(tmp_path, furnace_solution):
+    """`hradio render S.npz` in a new process: loading a solution must set up Mitsuba itself
+    (it rebuilt the sensors before any variant was set). The image equals the in-process one."""
+    npz = tmp_path / "furnace.npz"
+    out = tmp_path / "furnace.exr"
+    furnace_solution.save(npz)
+    code = ("import sys; from hradio.cli import main; "
+            f"sys.exit(main(['render', {str(npz)!r}, '-o', {str(out)!r}, '--quiet', '--spp', '4']))")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]
+    np.testing.assert_allclose(hradio.read_exr(out), furnace_solution.render(0, spp=4), rtol=1e-5, atol=1e-6)
