@@ -196,10 +196,14 @@ class Scene:
     def textured_shapes(self) -> np.ndarray:
         """bool (n_shapes,): shapes whose reflectance on some side is a texture (elements then
         average it over their own area, and renders show it per pixel)."""
-        flags = np.zeros(len(self.shapes), dtype=bool)
+        return self._textured_sides().any(axis=1)
+
+    def _textured_sides(self) -> np.ndarray:
+        """bool (n_shapes, 2): (shape, side) pairs whose reflectance is a texture."""
+        flags = np.zeros((len(self.shapes), 2), dtype=bool)
         for k, albedos in enumerate(self._albedos[: len(self.shapes)]):
             if albedos is not None:
-                flags[k] = any(a is not None and a.texture is not None for a in albedos)
+                flags[k] = [a is not None and a.texture is not None for a in albedos]
         return flags
 
     @property
@@ -268,12 +272,8 @@ class Scene:
         if np.any((side != FRONT) & (side != BACK)):
             raise ValueError("reflectance_at: side must be FRONT (0) or BACK (1)")
         out = self.reflectance[tri, side].copy()
-        textured = np.zeros((len(self.shapes), 2), dtype=bool)  # (shape, side) with a texture
-        for k, albedos in enumerate(self._albedos[: len(self.shapes)]):
-            if albedos is not None:
-                textured[k] = [a is not None and a.texture is not None for a in albedos]
         key = self.shape_index[tri].astype(np.int64) * 2 + side
-        hit = np.nonzero(textured.ravel()[key])[0]
+        hit = np.nonzero(self._textured_sides().ravel()[key])[0]
         if hit.size == 0:
             return out
         # group the textured points by (shape, side) with one sort, then one call per group

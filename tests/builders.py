@@ -11,6 +11,13 @@ SCENES = ROOT / "scenes"
 SHARED_SCENES = ROOT.parent / "shared" / "scenes"
 
 
+def shape_means(solution, channel: int = 0) -> dict:
+    """Area-weighted mean radiosity of one channel per shape name of a solution."""
+    names, shape, A = solution.shape_names, solution.element_shape, solution.element_areas
+    B = solution.radiosity[:, channel]
+    return {n: float((B[shape == k] * A[shape == k]).sum() / A[shape == k].sum()) for k, n in enumerate(names)}
+
+
 def quad_triangles(quad):
     q = np.asarray(quad, dtype=float)
     return [q[[0, 1, 2]], q[[0, 2, 3]]]

@@ -9,7 +9,7 @@ import pytest
 import hradio
 from hradio.formfactor import triangle_form_factors
 
-from builders import SCENES
+from builders import SCENES, shape_means
 
 
 def _match(h, d):
@@ -36,8 +36,7 @@ def test_cube_expected_values_coarse():
     the dense solver, B = 1.0945954 / 0.1780596 / 0.1818363 (scenes/cube-emitting-floor.xml)."""
     scene = hradio.load_scene(SCENES / "cube-emitting-floor.xml")
     h = hradio.solve(scene, method="hierarchical", min_area=1.0, rtol=1e-10)
-    names, shape, A, B = h.shape_names, h.element_shape, h.element_areas, h.radiosity[:, 0]
-    mean = {n: float((B[shape == k] * A[shape == k]).sum() / A[shape == k].sum()) for k, n in enumerate(names)}
+    mean = shape_means(h)
     assert mean["floor"] == pytest.approx(1.0945954, abs=2e-5)
     assert mean["ceiling"] == pytest.approx(0.1780596, abs=2e-5)
     assert mean["walls"] == pytest.approx(0.1818363, abs=2e-5)
@@ -48,8 +47,7 @@ def test_cube_refined_face_averages():
     (ceiling), 0.181105 (sides) (issue: 32 x 32 refinement and a path tracer), within 1%."""
     scene = hradio.load_scene(SCENES / "cube-emitting-floor.xml")
     h = hradio.solve(scene, method="hierarchical", eps=2e-5)
-    names, shape, A, B = h.shape_names, h.element_shape, h.element_areas, h.radiosity[:, 0]
-    mean = {n: float((B[shape == k] * A[shape == k]).sum() / A[shape == k].sum()) for k, n in enumerate(names)}
+    mean = shape_means(h)
     assert mean["floor"] == pytest.approx(1.104364, rel=1e-2)
     assert mean["ceiling"] == pytest.approx(0.171216, rel=1e-2)
     assert mean["walls"] == pytest.approx(0.181105, rel=1e-2)

@@ -213,8 +213,16 @@ class Clustering:
                "inv_d2": links.visibility / (d * d)}
         geo["exact_src"] = geo["exact_rcv"] = None
         if links is self.links:
-            geo["exact_src"] = self._exact_entries(links.source, -w, nodes)
-            geo["exact_rcv"] = self._exact_entries(links.receiver, w, nodes)
+            src = self._exact_entries(links.source, -w, nodes)
+            if src is not None:  # Lambertian intensity factor A_p cos_p / pi per source patch
+                link, patch, cos, which = src
+                geo["exact_src"] = (link, patch, cos * nodes.areas[patch] / np.pi, which)
+            rcv = self._exact_entries(links.receiver, w, nodes)
+            if rcv is not None:  # kappa cos_p per receiver patch, kappa from the true A_proj
+                link, patch, cos, which = rcv
+                aproj = np.bincount(link, weights=cos * nodes.areas[patch], minlength=links.n_links)
+                kappa = np.minimum(1.0, np.pi * r_R**2 / np.maximum(aproj, 1e-300))
+                geo["exact_rcv"] = (link, patch, cos * kappa[link], which)
             self._geo = geo
         geo["sh2"] = cr.copy()  # cluster receivers served by the second-order expansion
         if geo["exact_rcv"] is not None:
@@ -231,12 +239,9 @@ class Clustering:
         return g["kappa"]
 
     def _exact_entries(self, ends, direction, nodes):
-        """(link, patch, coefficient, which) for the links whose ``ends`` are clusters of at most
-        EXACT_PATCHES patches: every patch p of the cluster with max(n_p . direction, 0) (times
-        A_p / pi, the Lambertian intensity factor, for sources; the caller scales receivers).
+        """(link, patch, cos, which) for the links whose ``ends`` are clusters of at most
+        EXACT_PATCHES patches: every patch p of the cluster with max(n_p . direction, 0).
         ``which``: bool mask of the links covered. None when there are none."""
-        from ..segments import segment_arange
-
         c = np.nonzero(ends < 0)[0]
         if c.size == 0:
             return None
@@ -254,7 +259,7 @@ class Clustering:
         cos = np.maximum(np.einsum("ij,ij->i", nodes.normals[patch], direction[link]), 0.0)
         which = np.zeros(len(ends), dtype=bool)
         which[c] = True
-        return link, patch, cos * nodes.areas[patch] / np.pi, which
+        return link, patch, cos, which
 
     def _transfer(self, links: ClusterLinks, nodes, B, Bx=None, exact=False):
         """Flux density Phi (n, 3), direction w (n, 3), receiver flags and geometry. A cluster
@@ -329,14 +334,8 @@ class Clustering:
         for c in range(3):
             H[:, c] += np.bincount(e, weights=Phi[~cr, c] * cosr, minlength=n_nodes)
         if g["exact_rcv"] is not None:  # small receiver clusters: each patch its own cosine
-            link, patch, coef, which = g["exact_rcv"]
-            if "exact_rcv_scale" not in g:
-                cos = coef * np.pi / nodes.areas[patch]  # max(n_p . w, 0)
-                # the cross-section bound with the cluster's true projected area sum A_p cos_p
-                aproj = np.bincount(link, weights=coef * np.pi, minlength=L.n_links)
-                kappa = np.minimum(1.0, np.pi * g["r_R"] ** 2 / np.maximum(aproj, 1e-300))
-                g["exact_rcv_scale"] = cos * kappa[link]
-            scale = g["exact_rcv_scale"] * (1.0 if exposure is None else exposure[patch])
+            link, patch, scale, _ = g["exact_rcv"]
+            scale = scale * (1.0 if exposure is None else exposure[patch])
             for c in range(3):
                 H[:, c] += np.bincount(patch, weights=scale * Phi[link, c], minlength=n_nodes)
         cr = g["sh2"]  # the other cluster receivers go through the second-order expansion

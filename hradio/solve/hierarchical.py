@@ -107,7 +107,7 @@ class _Hierarchy:
             self.nodes = _concat_elements(self.nodes, geo)
             e = self._exposure(new)
             # w_c = e_c A_p / sum_k A_k e_k over the four equal-area siblings (1 if all buried)
-            total = np.bincount(t.parent[new] , weights=e, minlength=t.n_nodes)[t.parent[new]]
+            total = np.bincount(t.parent[new], weights=e, minlength=t.n_nodes)[t.parent[new]]
             w = np.where(total > 0, 4.0 * e / np.where(total > 0, total, 1.0), 1.0)
             self.exposure = np.concatenate([self.exposure, e])
             self.push_weight = np.concatenate([self.push_weight, w])
@@ -420,16 +420,14 @@ def solve_hierarchical(
         raise ValueError(f"eps must be > 0, got {eps!r}")
     check_stopping(rtol, max_iterations)
     oracle_fn = get_oracle(oracle)
-    if link_budget is None:
+    if link_budget is None or max_final_pairs is None:
         from .dense import available_memory
 
         limit = memory_limit if memory_limit is not None else min(available_memory() // 2, DEFAULT_MEMORY_LIMIT)
-        link_budget = max(1000, int(limit / BYTES_PER_LINK))
-    if max_final_pairs is None:
-        from .dense import available_memory
-
-        limit = memory_limit if memory_limit is not None else min(available_memory() // 2, DEFAULT_MEMORY_LIMIT)
-        max_final_pairs = max(0, int(limit / 4 / BYTES_PER_FINAL_PAIR))
+        if link_budget is None:
+            link_budget = max(1000, int(limit / BYTES_PER_LINK))
+        if max_final_pairs is None:
+            max_final_pairs = max(0, int(limit / 4 / BYTES_PER_FINAL_PAIR))
     seconds = {"initial_links": 0.0, "refine": 0.0, "links": 0.0, "solve": 0.0, "final_gather": 0.0}
     t_start = time.perf_counter()
     visibility = Visibility(scene, seed=seed)
