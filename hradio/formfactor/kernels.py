@@ -188,21 +188,41 @@ def point_to_triangle(points, normals, triangles) -> np.ndarray:
 
 
 def _rule_kernel(r0, r1, r2, s0, s1, s2, rule: TriangleRule):
-    """Receiver-rule integral of the closed form; returns (F, F_low) as drjit arrays."""
+    """Receiver-rule integral of the closed form; returns (F, F_low) as drjit arrays.
+
+    One lane per (pair, rule point): the closed form is traced once whatever the rule's size
+    (unrolling it per point made the Python-side tracing, not the kernel, the cost of small
+    batches), and ``dr.block_sum`` adds each pair's points."""
     import drjit as dr
 
-    n_r = dr.normalize(dr.cross(r1 - r0, r2 - r0))
-    n_s = dr.cross(s1 - s0, s2 - s0)
-    high = dr.zeros(type(r0.x), 1)
-    low = dr.zeros(type(r0.x), 1)
-    low_weights = rule.low_weights if rule.low_weights is not None else rule.weights
-    for (b0, b1, b2), w, w_low in zip(rule.barycentric, rule.weights, low_weights):
-        x = r0 * float(b0) + r1 * float(b1) + r2 * float(b2)
-        f = point_to_triangle_dr(x, n_r, s0, s1, s2, n_s)
-        high += float(w) * f
-        if w_low != 0.0:
-            low += float(w_low) * f
+    Float = type(r0.x)
+    UInt32 = dr.uint32_array_t(Float)
+    p = rule.n_points
+    n = max(dr.width(v) for v in (r0, r1, r2, s0, s1, s2))
+    b0, b1, b2, w, w_low = _rule_arrays(rule, Float)
+    lane = dr.arange(UInt32, n * p)
+    pair = lane // p
+    point = lane - pair * p
+    R0, R1, R2, S0, S1, S2 = (dr.gather(type(v), v, pair) if dr.width(v) > 1 else v for v in (r0, r1, r2, s0, s1, s2))
+    x = R0 * dr.gather(Float, b0, point) + R1 * dr.gather(Float, b1, point) + R2 * dr.gather(Float, b2, point)
+    n_r = dr.normalize(dr.cross(R1 - R0, R2 - R0))
+    f = point_to_triangle_dr(x, n_r, S0, S1, S2, dr.cross(S1 - S0, S2 - S0))
+    high = dr.block_sum(f * dr.gather(Float, w, point), p)
+    low = dr.block_sum(f * dr.gather(Float, w_low, point), p)
     return high, low
+
+
+_RULE_ARRAYS: dict = {}
+
+
+def _rule_arrays(rule: TriangleRule, Float):
+    """The rule's barycentric columns, weights and low weights as (aligned) drjit arrays, cached."""
+    low = rule.low_weights if rule.low_weights is not None else rule.weights
+    key = (rule.name, rule.barycentric.tobytes(), rule.weights.tobytes(), low.tobytes(), Float)
+    if key not in _RULE_ARRAYS:
+        cols = [rule.barycentric[:, 0], rule.barycentric[:, 1], rule.barycentric[:, 2], rule.weights, low]
+        _RULE_ARRAYS[key] = tuple(Float(_aligned(c)) for c in cols)
+    return _RULE_ARRAYS[key]
 
 
 @dataclasses.dataclass(frozen=True)
