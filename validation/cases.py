@@ -145,6 +145,11 @@ def _cube(name, *, resolution, spp, max_edge, level, quick):
         resolution=resolution,
         reference_spp=spp,
         solve_options={"method": "dense", "max_edge": max_edge},
+        # the hierarchical eps whose image is no worse than the dense uniform mesh's: the field is
+        # smooth, which suits a uniform mesh, so the hierarchy needs more leaves for it (full:
+        # 12,408 leaves, CIEDE2000 0.336, face average 1.9e-4, against 3,072 dense elements,
+        # 0.357 and 1.5e-4; the default 2e-5 gives 5,100 leaves and 0.418; December 2026)
+        method_options={} if quick else {"hierarchical": {"eps": 2e-6}},
         face_averages={"floor": 1.104364, "ceiling": 0.171216, "sides": 0.181105},
         tolerances={
             "face_average": Tolerance(2 * (0.04 / 4**level + 0.04 / 4**5),

@@ -48,10 +48,13 @@ from .state import SolverState, check_stopping, relative_change
 
 #: Default minimum element area, as a fraction of the total area of all patches.
 MIN_AREA_FRACTION = 1e-5
-#: Relative tolerance of the near-pair form factor quadrature on links. Looser than the dense
-#: solver's: a link's quadrature error is part of the oracle's error bound, so a link whose form
-#: factor is not accurate enough is refined rather than integrated harder.
-LINK_NEAR_RTOL = 1e-3
+#: Relative tolerance of the near-pair form factor quadrature on links (and the final gather).
+#: Looser than the dense solver's 1e-5: a link's quadrature error is part of the oracle's error
+#: bound, so a link whose form factor is not accurate enough is refined rather than integrated
+#: harder. Not looser than 1e-4: the leaf-level links keep their form factor to the end, and at
+#: 1e-3 the furnace box's worst element was off by 4e-5 (1e-6, the stopping rule's level, at
+#: 1e-4; measured December 2026, costing the Cornell box 0.4 s of its 2.1 s solve).
+LINK_NEAR_RTOL = 1e-4
 #: Scenes with more patches than this are clustered by default.
 CLUSTER_MIN_PATCHES = 512
 #: Stopping tolerance of the sweeps between refinement rounds (the last round meets ``rtol``).
