@@ -121,6 +121,19 @@ def test_refinement_follows_the_shadow_boundary():
     assert B[r < 0.5].max() < 0.05 * B[(r > 1.5) & (r < 1.9)].mean()
 
 
+def test_hidden_links_are_counted_and_carry_nothing():
+    """scenes/occluder.xml: the blocker hides the light from the umbra, so some kept links have
+    all their shadow rays blocked. They wait outside the sweeps (n_hidden_links), every kept
+    all-blocked link is one of them, and the stats count them among the links."""
+    scene = hradio.load_scene(SCENES / "occluder.xml")
+    h = hradio.solve(scene, method="hierarchical", eps=2e-5)
+    s = h.stats
+    assert s["n_hidden_links"] > 0
+    assert s["n_hidden_links"] == int((h._links.visibility == 0).sum())
+    assert s["n_element_links"] == h._links.n_links
+    assert np.all(h._links.form_factor[h._links.visibility == 0] == 0.0)
+
+
 def test_deterministic():
     """The same seed gives the same links and the same radiosity, bit for bit."""
     scene = hradio.load_scene(SCENES / "occluder.xml")

@@ -85,6 +85,14 @@ class ClusterLinks:
     def select(self, m) -> "ClusterLinks":
         return ClusterLinks(self.receiver[m], self.source[m], self.visibility[m])
 
+    @staticmethod
+    def empty() -> "ClusterLinks":
+        return ClusterLinks(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
+
+    @staticmethod
+    def concatenate(parts) -> "ClusterLinks":
+        return ClusterLinks(*(np.concatenate([getattr(p, f) for p in parts]) for f in ("receiver", "source", "visibility")))
+
 
 class Clustering:
     """Cluster tree + cluster links of one solve (see the module docstring)."""
@@ -103,6 +111,9 @@ class Clustering:
         self.rng = np.random.default_rng(seed)
         root = np.array([-1])
         self.links = ClusterLinks(root, root, np.ones(1))
+        #: Links the oracle kept whose shadow rays were all blocked: they carry nothing, so they
+        #: wait outside ``links`` (and the sweeps) until :meth:`wake_hidden` (new radiosity).
+        self.hidden = ClusterLinks.empty()
         #: True when the last refine pass left links unopened for lack of link budget.
         self.budget_limited = False
         self.n_initial = 1
@@ -358,6 +369,12 @@ class Clustering:
         return H
 
     # ---------------------------------------------------------------- refinement
+    def wake_hidden(self) -> None:
+        """Return the hidden links to ``links``, for the oracle to test with a new radiosity."""
+        if self.hidden.n_links:
+            self.links = ClusterLinks.concatenate([self.links, self.hidden])
+            self.hidden = ClusterLinks.empty()
+
     def refine(self, nodes, B, reflectance_max, *, eps, total_power, max_new: int | None = None, Bx=None):
         """One pass: open the cluster links that must or should be opened. Returns the new
         element <- element pairs (receiver, source) for the element-link evaluator, and whether
@@ -389,10 +406,15 @@ class Clustering:
             keep_open[allowed] = True
             self.budget_limited = bool((open_ & ~keep_open).any())
             open_ &= keep_open
+        dormant = ~open_ & (L.visibility == 0)  # kept, and carrying nothing: hidden
+        if dormant.any():
+            self.hidden = ClusterLinks.concatenate([self.hidden, L.select(dormant)])
         if not open_.any():
+            if dormant.any():
+                self.links = L.select(~dormant)
             return np.zeros(0, np.int64), np.zeros(0, np.int64), False
         sel = L.select(open_)
-        keep = L.select(~open_)
+        keep = L.select(~open_ & ~dormant)
         s_self = sel.receiver == sel.source
         # which end: the cluster end with the larger radius (element ends are never opened here)
         rR, rS = r_R[open_], r_S[open_]

@@ -318,6 +318,10 @@ def _initial_links(h: _Hierarchy, visibility, n_rays, scale):
 LINKS_PER_PATCH_AT_1E3 = 190.0
 #: Bytes per link during refinement (arrays plus the evaluation temporaries), measured.
 BYTES_PER_LINK = 700.0
+#: A hidden link (all its shadow rays blocked; see ``hidden`` in :func:`solve_hierarchical`) is
+#: stored but never evaluated again, about an eighth of a live link's bytes: it counts as this
+#: fraction of a link against the link budget.
+HIDDEN_LINK_SHARE = 1.0 / 8.0
 #: Bytes per (leaf, link) pair of the final gather (index, link, weight, and the gather's
 #: temporaries in the sweeps).
 BYTES_PER_FINAL_PAIR = 40.0
@@ -459,8 +463,17 @@ def solve_hierarchical(
     total_power = float((h.nodes.emission * h.nodes.areas[:, None]).sum(axis=0).max())
     budget_hit = False
 
+    # Hidden links: links the oracle kept although all their shadow rays were blocked (F = 0).
+    # They carry nothing in the sweeps or the final gather, so they wait here instead, outside
+    # the gather plan and (mostly) outside the link budget; every refinement round tests them
+    # again with the new radiosity (a bright source behind an unanimous "hidden" may still need
+    # refining: the oracle's u = 1 / (n + 2)). In a building most near-field links are hidden
+    # (modern hall: 56% of the element links), and they used to fill the budget.
+    hidden = Links.empty()
+
     def n_all_links():
-        return links.n_links + (cl.links.n_links if cl is not None else 0)
+        n_hidden = hidden.n_links + (cl.hidden.n_links if cl is not None else 0)
+        return links.n_links + (cl.links.n_links if cl is not None else 0) + int(n_hidden * HIDDEN_LINK_SHARE)
     residuals = []
     iterations = 0
     status = "max_iterations"
@@ -489,6 +502,10 @@ def solve_hierarchical(
         # the oracle kept stays kept: only links made since the last solve ("fresh") are tested
         t0 = time.perf_counter()
         changed = False
+        if hidden.n_links:  # the radiosity has changed: test the hidden links again
+            links, hidden = Links.concatenate([links, hidden]), Links.empty()
+        if cl is not None:
+            cl.wake_hidden()
         fresh = np.ones(links.n_links, dtype=bool)
         while passes < max_refinements:
             if link_budget is not None and n_all_links() >= link_budget:
@@ -524,6 +541,13 @@ def solve_hierarchical(
                 worst = np.argsort(-error, kind="stable")[:max(room, 0)]
                 refine = np.zeros_like(refine)
                 refine[worst] = True
+            dormant = np.zeros(links.n_links, dtype=bool)
+            dormant[tested] = links.visibility[tested] == 0
+            dormant &= ~refine
+            if dormant.any():
+                hidden = Links.concatenate([hidden, links.select(dormant)])
+                links, refine, split_rcv = links.select(~dormant), refine[~dormant], split_rcv[~dormant]
+                fresh = fresh[~dormant]
             if not refine.any() and not cl_changed:
                 break
             changed = True
@@ -596,9 +620,10 @@ def solve_hierarchical(
         "n_patches": h.patches.n_patches,
         "n_elements": len(leaves),
         "n_nodes": tree.n_nodes,
-        "n_links": n_all_links(),
-        "n_element_links": links.n_links,
-        "n_cluster_links": 0 if cl is None else cl.links.n_links,
+        "n_links": links.n_links + hidden.n_links + (0 if cl is None else cl.links.n_links + cl.hidden.n_links),
+        "n_element_links": links.n_links + hidden.n_links,
+        "n_cluster_links": 0 if cl is None else cl.links.n_links + cl.hidden.n_links,
+        "n_hidden_links": hidden.n_links + (0 if cl is None else cl.hidden.n_links),
         "n_clusters": 0 if cl is None else cl.ct.n_clusters,
         "clustering": bool(clustering),
         "n_initial_links": n_initial,
@@ -609,7 +634,7 @@ def solve_hierarchical(
         "iterations": iterations,
         "residuals": residuals,
         "elements_per_level": np.bincount(levels[leaves], minlength=lmax + 1).tolist(),
-        "links_per_level": np.bincount(levels[links.receiver], minlength=lmax + 1).tolist(),
+        "links_per_level": np.bincount(levels[np.concatenate([links.receiver, hidden.receiver])], minlength=lmax + 1).tolist(),
         "min_area": min_area,
         "eps": eps,
         "seconds": seconds,
@@ -630,6 +655,6 @@ def solve_hierarchical(
                             "n_rays": n_rays, "seed": seed, "oracle": oracle, "clustering": bool(clustering),
                             "exposure": bool(exposure), "final_gather": bool(final_gather),
                             "link_budget": link_budget})
-    sol._links = links
-    sol._cluster_links = None if cl is None else cl.links
+    sol._links = Links.concatenate([links, hidden]) if hidden.n_links else links
+    sol._cluster_links = None if cl is None else type(cl.links).concatenate([cl.links, cl.hidden])
     return sol
