@@ -37,7 +37,7 @@ def _parser():
                         f"{DEFAULT_ELEMENT_BUDGET} elements); hierarchical: the finest element edge "
                         "(sets --min-area to an equilateral triangle of that edge)")
     r.add_argument("--eps", type=float, default=None,
-                   help="hierarchical: refinement threshold, a fraction of the emitted power (default 2e-5)")
+                   help="hierarchical: refinement threshold, a fraction of the emitted power (default 1.7e-5)")
     r.add_argument("--min-area", type=float, default=None,
                    help="hierarchical: smallest element area, scene units^2 (default 1e-5 of the total area)")
     r.add_argument("--sensor", default="0", help="sensor index, or 'all' (default 0)")

@@ -148,7 +148,7 @@ def _cube(name, *, resolution, spp, max_edge, level, quick):
         # the hierarchical eps whose image is no worse than the dense uniform mesh's: the field is
         # smooth, which suits a uniform mesh, so the hierarchy needs more leaves for it (full:
         # 12,408 leaves, CIEDE2000 0.336, face average 1.9e-4, against 3,072 dense elements,
-        # 0.357 and 1.5e-4; the default 2e-5 gives 5,100 leaves and 0.418; December 2026)
+        # 0.357 and 1.5e-4; eps 2e-5 gave 5,100 leaves and 0.418; December 2026)
         method_options={} if quick else {"hierarchical": {"eps": 2e-6}},
         face_averages={"floor": 1.104364, "ceiling": 0.171216, "sides": 0.181105},
         tolerances={
@@ -173,8 +173,8 @@ def _cornell(name, *, resolution, spp, max_edge, element_samples, quick):
         reference_spp=spp,
         element_samples=element_samples,
         solve_options={"method": "dense", "max_edge": max_edge},
-        # the hierarchical eps whose leaf count is about the dense mesh's: 3,941 leaves at the
-        # default 2e-5 against 3,296 elements (quick), 15,503 at 1e-6 against 13,184 (full)
+        # the hierarchical eps whose leaf count is about the dense mesh's: 4,112 leaves at the
+        # default 1.7e-5 against 3,296 elements (quick), 15,503 at 1e-6 against 13,184 (full)
         method_options={} if quick else {"hierarchical": {"eps": 1e-6}},
         tolerances={
             "delta_e_mean": Tolerance(mean, _MESH_IMAGE.format(

@@ -60,8 +60,10 @@ CLUSTER_MIN_PATCHES = 512
 #: Stopping tolerance of the sweeps between refinement rounds (the last round meets ``rtol``).
 INTERMEDIATE_RTOL = 1e-3
 #: Default refinement threshold: a link is refined when it may misplace more than this fraction
-#: of the scene's total emitted power.
-DEFAULT_EPS = 2e-5
+#: of the scene's total emitted power. 1.7e-5: the Cornell box's image at the command line's
+#: defaults is then no worse than the dense solver's (CIEDE2000 0.948 against 0.952, 3.3 s
+#: against 4.1 s on this project's 2-core machine, December 2026; 2e-5 gave 0.980).
+DEFAULT_EPS = 1.7e-5
 
 
 def _concat_elements(a: Elements, b: Elements) -> Elements:
@@ -370,7 +372,7 @@ def solve_hierarchical(
     ----------
     scene : Scene
     eps : float
-        Refinement threshold as a fraction of the scene's total emitted power (default 2e-5):
+        Refinement threshold as a fraction of the scene's total emitted power (default 1.7e-5):
         a link whose estimated error of transferred power exceeds ``eps * P`` is refined.
     min_area : float, optional
         No element is split below this area (scene units^2); default ``1e-5`` of the total area.
