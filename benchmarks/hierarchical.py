@@ -75,6 +75,8 @@ DEFAULT_EPS = [3e-4, 1e-4, 3e-5, 1e-5, 3e-6, 1e-6]
 QUICK_EPS = [3e-4, 1e-4]
 #: Targets of the issue "Hierarchical radiosity".
 TARGET_EXPONENT = 1.2
+#: The exponents are fitted only over leaf counts spanning at least this factor.
+MIN_FIT_SPAN = 2.0
 TARGET_SPEEDUP = 10.0
 TARGET_LEAVES = 16000
 HIER_PHASES = ["initial_links", "refine", "links", "solve"]
@@ -238,7 +240,7 @@ def report_scene(m: dict, args, t_ref: float) -> list:
     links = np.array([s.stats["n_links"] for _, s, _ in hier], float)
     times = np.array([seconds(s) for _, s, _ in hier], float)
     lines.append("")
-    if len(set(leaves)) >= 2:
+    if len(set(leaves)) >= 2 and leaves.max() >= MIN_FIT_SPAN * leaves.min():
         p = fit_exponent(leaves, links)
         verdict = "meets" if p <= TARGET_EXPONENT else "MISSES"
         lines.append(f"links ~ leaves^{p:.2f} (least squares on log-log over {len(leaves)} eps values, leaves "
@@ -247,8 +249,9 @@ def report_scene(m: dict, args, t_ref: float) -> list:
         lines.append("local exponents between consecutive eps: "
                      + ", ".join(f"{e:.2f}" for e in np.diff(np.log(links)) / np.diff(np.log(leaves))))
         lines.append(f"seconds ~ leaves^{fit_exponent(leaves, times):.2f} (same fit, total hierarchical time)")
-    else:
-        lines.append("links exponent: needs at least two distinct leaf counts")
+    else:  # e.g. a large scene whose runs all stop at the link budget with about one leaf per patch
+        lines.append(f"links exponent: not fitted, the leaves span {int(leaves.min())}..{int(leaves.max())}, less "
+                     f"than {MIN_FIT_SPAN:g}x (an exponent over so narrow a range means nothing)")
     if reference is None:
         return lines
 
