@@ -70,7 +70,7 @@ def test_energy_balance_closed_box():
     """In the closed furnace box nothing escapes: absorbed power sum (1 - rho) H A equals the
     emitted power sum E A = 6 W. Measured 1.9e-6 at eps = 2e-5 (then the default) with the final gather (0.6%
     without it, from the mixed-level closure); limit 1e-4, the links' near-pair quadrature
-    (rtol 1e-4 of F, mostly cancelling); the dense solver meets 1e-5."""
+    (rtol 1e-3 of F, mostly cancelling); the dense solver meets 1e-5."""
     scene = hradio.load_scene(SCENES / "furnace-box.xml")
     p = hradio.solve(scene, method="hierarchical", rtol=1e-9).power()
     np.testing.assert_allclose(p["emitted"], 6.0, rtol=1e-6)

@@ -51,10 +51,11 @@ MIN_AREA_FRACTION = 1e-5
 #: Relative tolerance of the near-pair form factor quadrature on links (and the final gather).
 #: Looser than the dense solver's 1e-5: a link's quadrature error is part of the oracle's error
 #: bound, so a link whose form factor is not accurate enough is refined rather than integrated
-#: harder. Not looser than 1e-4: the leaf-level links keep their form factor to the end, and at
-#: 1e-3 the furnace box's worst element was off by 4e-5 (1e-6, the stopping rule's level, at
-#: 1e-4; measured December 2026, costing the Cornell box 0.4 s of its 2.1 s solve).
-LINK_NEAR_RTOL = 1e-4
+#: harder. Measured (December 2026): at 1e-4 the furnace box's worst element improves from 4e-5
+#: to 1e-6 (its mean from 1.1e-6 to 8.4e-7, the stopping rule's level), but the link evaluation
+#: of the budget-bound large scenes, almost all near pairs, takes about twice as long
+#: (staircase 285 s); 1e-3 keeps them fast and the furnace well inside its tolerances.
+LINK_NEAR_RTOL = 1e-3
 #: Scenes with more patches than this are clustered by default.
 CLUSTER_MIN_PATCHES = 512
 #: Stopping tolerance of the sweeps between refinement rounds (the last round meets ``rtol``).
