@@ -473,3 +473,22 @@ def test_blockers_between_parallel_squares(method):
     assert partial < clear  # obstructed <= unobstructed
     assert abs(partial - PARALLEL_SQUARES / 2) < 4 * partial_err  # half of Howell C-11
     assert blocked == pytest.approx(0.0, abs=1e-9)
+
+
+def test_rule_kernel_lanes_and_unrolled_agree(monkeypatch):
+    """The two layouts of the receiver-rule kernel (one lane per (pair, point) for small batches,
+    the rule unrolled in one lane per pair for large ones) give the same F and error: they are one
+    sum in a different order (float64, relative 1e-12)."""
+    import hradio.formfactor.kernels as k
+
+    rng = np.random.default_rng(7)
+    n = 3000
+    rv = rng.random((n, 3, 3))
+    sv = (rng.random((n, 3, 3)) + np.array([0.0, 0.0, 2.0]))[:, ::-1]  # roughly facing
+    monkeypatch.setattr(k, "RULE_LANES_MAX_PAIRS", 10**9)
+    f_lanes, e_lanes = k.triangle_form_factors_with_error(rv, sv)
+    monkeypatch.setattr(k, "RULE_LANES_MAX_PAIRS", 1)
+    f_unrolled, e_unrolled = k.triangle_form_factors_with_error(rv, sv)
+    assert (f_lanes > 0).sum() > n // 5  # a third of the random pairs face each other
+    np.testing.assert_allclose(f_unrolled, f_lanes, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(e_unrolled, e_lanes, rtol=1e-9, atol=1e-15)

@@ -52,9 +52,8 @@ MIN_AREA_FRACTION = 1e-5
 #: Looser than the dense solver's 1e-5: a link's quadrature error is part of the oracle's error
 #: bound, so a link whose form factor is not accurate enough is refined rather than integrated
 #: harder. Measured (December 2026): at 1e-4 the furnace box's worst element improves from 4e-5
-#: to 1e-6 (its mean from 1.1e-6 to 8.4e-7, the stopping rule's level), but the link evaluation
-#: of the budget-bound large scenes, almost all near pairs, takes about twice as long
-#: (staircase 285 s); 1e-3 keeps them fast and the furnace well inside its tolerances.
+#: to 1e-6 (its mean from 1.1e-6 to 8.4e-7, the stopping rule's level, against a limit of
+#: 2.5e-5), but the Cornell box's solve takes 0.4 s (20 %) longer.
 LINK_NEAR_RTOL = 1e-3
 #: Scenes with more patches than this are clustered by default.
 CLUSTER_MIN_PATCHES = 512
