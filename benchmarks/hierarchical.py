@@ -75,10 +75,10 @@ DEFAULT_EPS = [3e-4, 1e-4, 3e-5, 1e-5, 3e-6, 1e-6]
 QUICK_EPS = [3e-4, 1e-4]
 #: Targets of the issue "Hierarchical radiosity".
 TARGET_EXPONENT = 1.2
-#: The exponents are fitted only over leaf counts spanning at least this factor.
-MIN_FIT_SPAN = 2.0
 TARGET_SPEEDUP = 10.0
 TARGET_LEAVES = 16000
+#: The exponents are fitted only over leaf counts spanning at least this factor.
+MIN_FIT_SPAN = 2.0
 HIER_PHASES = ["initial_links", "refine", "links", "solve"]
 
 

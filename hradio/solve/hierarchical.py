@@ -61,8 +61,9 @@ CLUSTER_MIN_PATCHES = 512
 INTERMEDIATE_RTOL = 1e-3
 #: Default refinement threshold: a link is refined when it may misplace more than this fraction
 #: of the scene's total emitted power. 1.7e-5: the Cornell box's image at the command line's
-#: defaults is then no worse than the dense solver's (CIEDE2000 0.948 against 0.952, 3.3 s
-#: against 4.1 s at the command line on this project's 2-core machine, December 2026; 2e-5 gave 0.980).
+#: defaults is then no worse than the dense solver's (CIEDE2000 0.948 against 0.952, 3.2-4.0 s
+#: against 4.0-4.2 s at the command line on this project's 2-core machine, December 2026; 2e-5
+#: gave 0.980).
 DEFAULT_EPS = 1.7e-5
 
 
