@@ -489,6 +489,6 @@ def test_rule_kernel_lanes_and_unrolled_agree(monkeypatch):
     f_lanes, e_lanes = k.triangle_form_factors_with_error(rv, sv)
     monkeypatch.setattr(k, "RULE_LANES_MAX_PAIRS", 1)
     f_unrolled, e_unrolled = k.triangle_form_factors_with_error(rv, sv)
-    assert (f_lanes > 0).sum() > n // 5  # a third of the random pairs face each other
+    assert (f_lanes > 0).sum() > n // 5  # about a third of these random pairs face each other
     np.testing.assert_allclose(f_unrolled, f_lanes, rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(e_unrolled, e_lanes, rtol=1e-9, atol=1e-15)

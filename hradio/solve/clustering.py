@@ -112,8 +112,9 @@ class Clustering:
         root = np.array([-1])
         self.links = ClusterLinks(root, root, np.ones(1))
         #: Links the oracle kept whose shadow rays were all blocked: they carry nothing, so they
-        #: wait outside ``links`` (and the sweeps) until :meth:`wake_hidden` (new radiosity).
-        self.hidden = ClusterLinks.empty()
+        #: wait outside ``links`` (and the sweeps) until :meth:`wake_hidden` (new radiosity);
+        #: one part per refinement pass, joined only when they wake.
+        self._hidden: list = []
         #: True when the last refine pass left links unopened for lack of link budget.
         self.budget_limited = False
         self.n_initial = 1
@@ -369,11 +370,18 @@ class Clustering:
         return H
 
     # ---------------------------------------------------------------- refinement
+    @property
+    def n_hidden(self) -> int:
+        return sum(part.n_links for part in self._hidden)
+
+    def hidden_links(self) -> ClusterLinks:
+        return ClusterLinks.concatenate(self._hidden) if self._hidden else ClusterLinks.empty()
+
     def wake_hidden(self) -> None:
         """Return the hidden links to ``links``, for the oracle to test with a new radiosity."""
-        if self.hidden.n_links:
-            self.links = ClusterLinks.concatenate([self.links, self.hidden])
-            self.hidden = ClusterLinks.empty()
+        if self._hidden:
+            self.links = ClusterLinks.concatenate([self.links, *self._hidden])
+            self._hidden = []
 
     def refine(self, nodes, B, reflectance_max, *, eps, total_power, max_new: int | None = None, Bx=None):
         """One pass: open the cluster links that must or should be opened. Returns the new
@@ -408,7 +416,7 @@ class Clustering:
             open_ &= keep_open
         dormant = ~open_ & (L.visibility == 0)  # kept, and carrying nothing: hidden
         if dormant.any():
-            self.hidden = ClusterLinks.concatenate([self.hidden, L.select(dormant)])
+            self._hidden.append(L.select(dormant))
         if not open_.any():
             if dormant.any():
                 self.links = L.select(~dormant)

@@ -472,10 +472,10 @@ def solve_hierarchical(
     # again with the new radiosity (a bright source behind an unanimous "hidden" may still need
     # refining: the oracle's u = 1 / (n + 2)). In a building most near-field links are hidden
     # (modern hall: 56% of the element links), and they used to fill the budget.
-    hidden = Links.empty()
+    hidden = []  # one part per refinement pass, joined only when they are tested again
 
     def n_all_links():
-        n_hidden = hidden.n_links + (cl.hidden.n_links if cl is not None else 0)
+        n_hidden = sum(part.n_links for part in hidden) + (cl.n_hidden if cl is not None else 0)
         return links.n_links + (cl.links.n_links if cl is not None else 0) + int(n_hidden * HIDDEN_LINK_SHARE)
     residuals = []
     iterations = 0
@@ -505,8 +505,8 @@ def solve_hierarchical(
         # the oracle kept stays kept: only links made since the last solve ("fresh") are tested
         t0 = time.perf_counter()
         changed = False
-        if hidden.n_links:  # the radiosity has changed: test the hidden links again
-            links, hidden = Links.concatenate([links, hidden]), Links.empty()
+        if hidden:  # the radiosity has changed: test the hidden links again
+            links, hidden = Links.concatenate([links, *hidden]), []
         if cl is not None:
             cl.wake_hidden()
         fresh = np.ones(links.n_links, dtype=bool)
@@ -548,7 +548,7 @@ def solve_hierarchical(
             dormant[tested] = links.visibility[tested] == 0
             dormant &= ~refine
             if dormant.any():
-                hidden = Links.concatenate([hidden, links.select(dormant)])
+                hidden.append(links.select(dormant))
                 links, refine, split_rcv = links.select(~dormant), refine[~dormant], split_rcv[~dormant]
                 fresh = fresh[~dormant]
             if not refine.any() and not cl_changed:
@@ -612,6 +612,8 @@ def solve_hierarchical(
     seconds["refine"] -= seconds["links"]
     seconds["total"] = time.perf_counter() - t_start
 
+    hidden_all = Links.concatenate(hidden) if hidden else Links.empty()
+    cluster_hidden = None if cl is None else cl.hidden_links()
     tree = h.tree
     leaves = tree.leaves()
     elements = Elements(*(getattr(h.nodes, f)[leaves] for f in Elements.__dataclass_fields__))
@@ -623,10 +625,10 @@ def solve_hierarchical(
         "n_patches": h.patches.n_patches,
         "n_elements": len(leaves),
         "n_nodes": tree.n_nodes,
-        "n_links": links.n_links + hidden.n_links + (0 if cl is None else cl.links.n_links + cl.hidden.n_links),
-        "n_element_links": links.n_links + hidden.n_links,
-        "n_cluster_links": 0 if cl is None else cl.links.n_links + cl.hidden.n_links,
-        "n_hidden_links": hidden.n_links + (0 if cl is None else cl.hidden.n_links),
+        "n_links": links.n_links + hidden_all.n_links + (0 if cl is None else cl.links.n_links + cluster_hidden.n_links),
+        "n_element_links": links.n_links + hidden_all.n_links,
+        "n_cluster_links": 0 if cl is None else cl.links.n_links + cluster_hidden.n_links,
+        "n_hidden_links": hidden_all.n_links + (0 if cl is None else cluster_hidden.n_links),
         "n_clusters": 0 if cl is None else cl.ct.n_clusters,
         "clustering": bool(clustering),
         "n_initial_links": n_initial,
@@ -637,7 +639,7 @@ def solve_hierarchical(
         "iterations": iterations,
         "residuals": residuals,
         "elements_per_level": np.bincount(levels[leaves], minlength=lmax + 1).tolist(),
-        "links_per_level": np.bincount(levels[np.concatenate([links.receiver, hidden.receiver])], minlength=lmax + 1).tolist(),
+        "links_per_level": np.bincount(levels[np.concatenate([links.receiver, hidden_all.receiver])], minlength=lmax + 1).tolist(),
         "min_area": min_area,
         "eps": eps,
         "seconds": seconds,
@@ -658,6 +660,6 @@ def solve_hierarchical(
                             "n_rays": n_rays, "seed": seed, "oracle": oracle, "clustering": bool(clustering),
                             "exposure": bool(exposure), "final_gather": bool(final_gather),
                             "link_budget": link_budget})
-    sol._links = Links.concatenate([links, hidden]) if hidden.n_links else links
-    sol._cluster_links = None if cl is None else type(cl.links).concatenate([cl.links, cl.hidden])
+    sol._links = Links.concatenate([links, hidden_all]) if hidden_all.n_links else links
+    sol._cluster_links = None if cl is None else type(cl.links).concatenate([cl.links, cluster_hidden])
     return sol
