@@ -24,6 +24,7 @@ CONVERGED = "converged"
 MAX_ITERATIONS = "max_iterations"
 STOPPED = "stopped"
 BUDGET = "budget"
+MAX_REFINEMENTS = "max_refinements"
 
 _FORMAT = "hradio-solution-1"
 
@@ -40,7 +41,8 @@ class Solution:
         ``n_elements``, ``n_patches``, ``n_pairs`` or ``n_links``, ``n_rays``, ``iterations``,
         ``residuals`` (history of the stopping quantity), ``seconds`` (per phase) and more.
     status : str
-        ``"converged"``, ``"max_iterations"``, ``"stopped"`` (by the callback) or ``"budget"``.
+        ``"converged"``, ``"max_iterations"``, ``"stopped"`` (by the callback), ``"budget"`` or
+        ``"max_refinements"`` (hierarchical: the refinement pass limit was reached).
     message : str
         One sentence saying how the solve ended.
     method : str

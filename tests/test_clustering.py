@@ -87,15 +87,7 @@ def test_link_budget_gives_a_coarser_complete_solution():
     assert np.isfinite(small.radiosity).all() and (small.radiosity > 0).all()
 
 
-def test_clustered_transfer_keeps_the_energy_of_a_closed_room(tmp_path):
-    """A generated closed room (scenes/generate.py, 1009 triangles, 6 lights): every watt the
-    lights emit is absorbed somewhere, absorbed / emitted = 1 (without clustering the hierarchy
-    gives 111.0 / 110.9 W in red, measured). With clustering the far exchanges stay on cluster
-    links (point approximation at the centres' distance; exact cosines for ends of up to 64
-    patches, the flat + isotropic source and second-order receiver above): the error falls as
-    eps refines them, measured 6% at eps 1e-3 and 1.7% at 1e-4; limits 3% at 1e-4 and a smaller
-    error than at 1e-3. (The earlier isotropic source with a first-order receiver fit, a strict
-    bound, lost 25% at 1e-3.)"""
+def _generated_room(tmp_path, triangles=1000):
     import importlib.util
     import sys
     import warnings
@@ -105,10 +97,55 @@ def test_clustered_transfer_keeps_the_energy_of_a_closed_room(tmp_path):
     generate = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = generate
     spec.loader.exec_module(generate)
-    info = generate.generate_room(1000, seed=0, path=tmp_path / "room")
+    info = generate.generate_room(triangles, seed=0, path=tmp_path / "room")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        scene = hradio.load_scene(info.xml)
+        return hradio.load_scene(info.xml)
+
+
+def _patch_luminance(sol):
+    Y = sol.radiosity @ np.array([0.2126, 0.7152, 0.0722])
+    pid, A = sol.elements.patch, sol.element_areas
+    k = int(pid.max()) + 1
+    w = np.bincount(pid, A, k)
+    return np.bincount(pid, A * Y, k) / w, w
+
+
+def test_negligible_near_field_loses_at_most_its_bound(tmp_path, monkeypatch):
+    """A non-admissible cluster link whose source sends out at most eps * P (times the receiver's
+    reflectance) is left unopened and carries nothing (hradio.solve.clustering, NEGLIGIBLE_SHARE).
+    It can only lose light, never create it, and what it loses falls with eps: in the generated
+    closed room (1009 triangles, eps 1e-4) dropping them changes absorbed / emitted by 0.2% and the
+    patches' luminance by 0.6% (area-weighted mean), measured; limits 1% and 2%. Without it
+    (NEGLIGIBLE_SHARE = 0) every non-admissible link is opened."""
+    clustering = __import__("importlib").import_module("hradio.solve.clustering")
+    scene = _generated_room(tmp_path)
+    kw = dict(eps=1e-4, clustering=True, final_gather=False)
+    with_drop = hradio.solve(scene, **kw)
+    monkeypatch.setattr(clustering, "NEGLIGIBLE_SHARE", 0.0)
+    without = hradio.solve(scene, **kw)
+    assert with_drop.stats["n_negligible_links"] > 1000
+    assert without.stats["n_negligible_links"] == 0
+    a, b = with_drop.power(), without.power()
+    assert (a["absorbed"] <= b["absorbed"] * (1 + 1e-9)).all(), (a["absorbed"], b["absorbed"])
+    ratio_a, ratio_b = a["absorbed"] / a["emitted"], b["absorbed"] / b["emitted"]
+    assert np.abs(ratio_a - ratio_b).max() < 0.01, (ratio_a, ratio_b)
+    ya, w = _patch_luminance(with_drop)
+    yb, _ = _patch_luminance(without)
+    assert (w * np.abs(ya / yb - 1)).sum() / w.sum() < 0.02
+
+
+def test_clustered_transfer_keeps_the_energy_of_a_closed_room(tmp_path):
+    """A generated closed room (scenes/generate.py, 1009 triangles, 6 lights): every watt the
+    lights emit is absorbed somewhere, absorbed / emitted = 1 (without clustering the hierarchy
+    gives 111.0 / 110.9 W in red, measured). With clustering the far exchanges stay on cluster
+    links (point approximation at the centres' distance; exact cosines for ends of up to 64
+    patches, the flat + isotropic source and second-order receiver above), and the near field of
+    dim clusters is dropped as negligible (test above): the error falls as eps refines them,
+    measured 11% at eps 1e-3 and 2.1% at 1e-4 (6% and 1.7% before the negligible links); limits
+    3% at 1e-4 and a smaller error than at 1e-3. (The earlier isotropic source with a first-order receiver fit, a strict
+    bound, lost 25% at 1e-3.)"""
+    scene = _generated_room(tmp_path)
     errors = []
     for eps in (1e-3, 1e-4):
         on = hradio.solve(scene, eps=eps, clustering=True)

@@ -43,7 +43,15 @@ distance floored at r_R + r_S (a self-link at 2 r), which keeps it finite and bo
 
 Admissibility: the point approximation is used only when d > ADMISSIBILITY * (r_R + r_S) (so a
 receiver inside a source cluster's bounding sphere can never receive its own light); closer
-links, and a cluster's self-link, are always opened. Otherwise the link's error is estimated as
+links, and a cluster's self-link, are opened, unless they are *negligible*: all the power the
+source sends out, times the receiver's reflectance, rho_R P_S, is at most NEGLIGIBLE_SHARE * eps *
+P. Whatever the geometry, R cannot receive more than everything S emits, so such a link is left
+unopened and carries nothing (it loses at most that bound, and never creates light); it waits
+with the hidden links and is tested again with each new radiosity (at first only the lights
+emit, so nothing is dropped for good). This is what keeps a detailed, dim object from being
+linked patch by patch with its own neighbours: the modern hall's five lamp holders (5,184
+triangles each, 7 mm median) had filled the link budget with such pairs (6.4M element links
+before, 2.1M after, at eps 1e-4). Otherwise the link's error is estimated as
 rho_R Phi A_proj,R ((r_R + r_S) / d + u), u the visibility uncertainty (1 for partial, 1/(n+2)
 for unanimous rays), and refined when it exceeds eps * P like element links. The end with the
 larger bounding radius is opened; element ends are left to the element oracle.
@@ -60,6 +68,10 @@ from ..segments import segment_arange
 
 #: A cluster link is kept only if the centres are farther apart than this times r_R + r_S.
 ADMISSIBILITY = 1.5
+#: A non-admissible link is not opened when all its source emits, times the receiver's
+#: reflectance, is at most this fraction of eps times the scene's power: the near field of
+#: small, dim objects (a lamp holder of 5k triangles) would otherwise be linked patch by patch.
+NEGLIGIBLE_SHARE = 1.0
 #: Cluster ends with at most this many patches are evaluated patch by patch in the sweeps
 #: (exact cosines at both ends; larger ones use the flat + isotropic source and the
 #: second-order receiver), within EXACT_ENTRIES (link, patch) entries per end in all, smallest
@@ -117,6 +129,13 @@ class Clustering:
         self._hidden: list = []
         #: True when the last refine pass left links unopened for lack of link budget.
         self.budget_limited = False
+        #: Non-admissible links left unopened as negligible (``NEGLIGIBLE_SHARE``): they carry
+        #: nothing and wait with the hidden links (one part per refinement pass).
+        self._negligible: list = []
+        #: Set by :meth:`wake_hidden`: the next refine pass tests the hidden and negligible links
+        #: again (they join ``links`` only there, so a round that stops before refining leaves
+        #: them out of the sweeps).
+        self._wake = False
         self.n_initial = 1
         # the leaf cluster of each patch
         owner, kid = ct.children(np.arange(ct.n_clusters))
@@ -298,6 +317,18 @@ class Clustering:
         Phi = g["inv_d2"][:, None] * I
         return Phi, w, g["d"], g["cr"], g["r_R"], g["a_R"], g["r_S"]
 
+    def _source_power(self, ends, nodes, B, Bx=None):
+        """Power [W] (max over channels) that each end sends out: sum A B over a cluster's
+        patches, A Bx of an element (its exposed radiosity, :mod:`hradio.exposure`)."""
+        ends = np.asarray(ends)
+        c = ends < 0
+        P = np.empty(len(ends))
+        if c.any():
+            P[c] = self.powers(nodes, B)[cluster_index(ends[c])].max(axis=1)
+        e = ends[~c]
+        P[~c] = nodes.areas[e] * (B if Bx is None else Bx)[e].max(axis=1)
+        return P
+
     def _aproj(self, links, w, cr, nodes):
         a = np.empty(links.n_links)
         a[cr] = self.ct.projected_area(cluster_index(links.receiver[cr]), w[cr])
@@ -372,21 +403,31 @@ class Clustering:
     # ---------------------------------------------------------------- refinement
     @property
     def n_hidden(self) -> int:
-        return sum(part.n_links for part in self._hidden)
+        """Links waiting outside the sweeps: hidden (all rays blocked) and negligible ones."""
+        return sum(part.n_links for part in self._hidden) + self.n_negligible
 
     def hidden_links(self) -> ClusterLinks:
-        return ClusterLinks.concatenate(self._hidden) if self._hidden else ClusterLinks.empty()
+        parts = self._hidden + self._negligible
+        return ClusterLinks.concatenate(parts) if parts else ClusterLinks.empty()
 
     def wake_hidden(self) -> None:
-        """Return the hidden links to ``links``, for the oracle to test with a new radiosity."""
-        if self._hidden:
-            self.links = ClusterLinks.concatenate([self.links, *self._hidden])
-            self._hidden = []
+        """Hand the hidden (and negligible) links to the next :meth:`refine` pass, for the oracle
+        to test with a new radiosity."""
+        self._wake = True
+
+    @property
+    def n_negligible(self) -> int:
+        return sum(part.n_links for part in self._negligible)
 
     def refine(self, nodes, B, reflectance_max, *, eps, total_power, max_new: int | None = None, Bx=None):
         """One pass: open the cluster links that must or should be opened. Returns the new
         element <- element pairs (receiver, source) for the element-link evaluator, and whether
         anything changed."""
+        if self._wake:
+            self._wake = False
+            if self._hidden or self._negligible:
+                self.links = ClusterLinks.concatenate([self.links, *self._hidden, *self._negligible])
+                self._hidden, self._negligible = [], []
         L = self.links
         if L.n_links == 0:
             return np.zeros(0, np.int64), np.zeros(0, np.int64), False
@@ -401,7 +442,12 @@ class Clustering:
         u = np.where(partial, 1.0, 1.0 / (self.n_rays + 2.0))
         aproj = self._aproj(L, w, cr, nodes)
         err = rho * Phi_open.max(axis=1) * aproj * ((r_R + r_S) / d + u)
-        open_ = ~admissible | (err > eps * total_power)
+        # a non-admissible link whose source cannot send the receiver more than a negligible
+        # power (everything it emits, rho_R P_S, bounds it) is left unopened and carries
+        # nothing: it waits with the hidden links and is tested again with the next radiosity
+        P_S = self._source_power(L.source, nodes, B, Bx)
+        negligible = ~admissible & (rho * P_S <= NEGLIGIBLE_SHARE * eps * total_power)
+        open_ = (~admissible & ~negligible) | (admissible & (err > eps * total_power))
         if max_new is not None:  # the link budget: open only the worst links it still allows
             counts = self.ct.child_ptr[1:] - self.ct.child_ptr[:-1]
             end = np.where(L.receiver < 0, L.receiver, L.source)
@@ -414,9 +460,13 @@ class Clustering:
             keep_open[allowed] = True
             self.budget_limited = bool((open_ & ~keep_open).any())
             open_ &= keep_open
-        dormant = ~open_ & (L.visibility == 0)  # kept, and carrying nothing: hidden
+        left = ~open_ & negligible  # kept, and carrying nothing: they wait like hidden links
+        dormant = ~open_ & (L.visibility == 0) & ~negligible
+        if left.any():
+            self._negligible.append(L.select(left))
         if dormant.any():
             self._hidden.append(L.select(dormant))
+        dormant |= left
         if not open_.any():
             if dormant.any():
                 self.links = L.select(~dormant)

@@ -354,7 +354,7 @@ def solve_hierarchical(
     min_area: float | None = None,
     rtol: float = 1e-6,
     max_iterations: int = 1000,
-    max_refinements: int = 64,
+    max_refinements: int = 256,
     n_rays: int = 8,
     seed: int = 0,
     oracle: str = "bf",
@@ -382,7 +382,9 @@ def solve_hierarchical(
     max_iterations : int
         Jacobi sweeps at most, over the whole solve (default 1000).
     max_refinements : int
-        Refinement passes at most (default 64; each pass goes one level down).
+        Refinement passes at most, over all rounds (default 256; each pass goes one level
+        down, each round starts again from the top with the new radiosity). Reaching it ends
+        the solve with status ``"max_refinements"`` (complete for the links made so far).
     n_rays : int
         Shadow rays per link (default 8).
     seed : int
@@ -474,9 +476,10 @@ def solve_hierarchical(
     # (modern hall: 56% of the element links), and they used to fill the budget.
     hidden = []  # one part per refinement pass, joined only when they are tested again
 
-    def n_all_links():
+    def n_all_links(settled=()):
         n_hidden = sum(part.n_links for part in hidden) + (cl.n_hidden if cl is not None else 0)
-        return links.n_links + (cl.links.n_links if cl is not None else 0) + int(n_hidden * HIDDEN_LINK_SHARE)
+        return (links.n_links + sum(part.n_links for part in settled) + (cl.links.n_links if cl is not None else 0)
+                + int(n_hidden * HIDDEN_LINK_SHARE))
     residuals = []
     iterations = 0
     status = "max_iterations"
@@ -502,23 +505,25 @@ def solve_hierarchical(
 
     while True:
         # ---- refinement passes with the current radiosity. B is fixed during them, so a link
-        # the oracle kept stays kept: only links made since the last solve ("fresh") are tested
+        # the oracle kept stays kept for the rest of the round: it is set aside in ``settled``
+        # (one part per pass, not copied again), and ``links`` holds only the links still to be
+        # tested (at first all of them, then the children made by the last pass)
         t0 = time.perf_counter()
         changed = False
         if hidden:  # the radiosity has changed: test the hidden links again
             links, hidden = Links.concatenate([links, *hidden]), []
         if cl is not None:
             cl.wake_hidden()
-        fresh = np.ones(links.n_links, dtype=bool)
+        settled = []
         while passes < max_refinements:
-            if link_budget is not None and n_all_links() >= link_budget:
+            if link_budget is not None and n_all_links(settled) >= link_budget:
                 budget_hit = True
                 break
             cl_changed = False
             if cl is not None:  # open cluster links; element pairs join the element links
                 t1 = time.perf_counter()
                 er, es, cl_changed = cl.refine(h.nodes, h.B, h.nodes.reflectance.max(axis=1), Bx=h.Bx, eps=eps,
-                                               total_power=total_power, max_new=link_budget - n_all_links())
+                                               total_power=total_power, max_new=link_budget - n_all_links(settled))
                 budget_hit |= cl.budget_limited
                 if er.size:
                     new = evaluate_links(er, es, h.nodes.vertices, h.nodes.normals, visibility, n_rays=n_rays,
@@ -526,36 +531,30 @@ def solve_hierarchical(
                     streams += 2 * new.n_links
                     new = new.select(new.unoccluded > 0)
                     links = Links.concatenate([links, new])
-                    fresh = np.concatenate([fresh, np.ones(new.n_links, dtype=bool)])
                 seconds["links"] += time.perf_counter() - t1
             can_split = h.nodes.areas / 4.0 >= min_area * (1 - 1e-9)
-            tested = np.nonzero(fresh)[0]
-            sub_refine, sub_split = oracle_fn(links.select(tested), h.nodes.areas, h.nodes.reflectance, h.Bx, h.spread,
-                                              eps=eps, total_power=total_power, can_split=can_split, n_rays=n_rays)
-            refine = np.zeros(links.n_links, dtype=bool)
-            refine[tested] = sub_refine
-            split_rcv = np.zeros(links.n_links, dtype=bool)
-            split_rcv[tested] = sub_split
-            room = (link_budget - n_all_links()) // 3  # a refined link becomes four
+            refine, split_rcv = oracle_fn(links, h.nodes.areas, h.nodes.reflectance, h.Bx, h.spread,
+                                          eps=eps, total_power=total_power, can_split=can_split, n_rays=n_rays)
+            room = (link_budget - n_all_links(settled)) // 3  # a refined link becomes four
             if refine.sum() > max(room, 0):  # refine the worst links the budget still allows
                 budget_hit = True
-                error = np.full(links.n_links, -np.inf)
-                error[tested] = np.where(sub_refine, oracle_fn.last_error, -np.inf)
+                error = np.where(refine, oracle_fn.last_error, -np.inf)
                 worst = np.argsort(-error, kind="stable")[:max(room, 0)]
                 refine = np.zeros_like(refine)
                 refine[worst] = True
-            dormant = np.zeros(links.n_links, dtype=bool)
-            dormant[tested] = links.visibility[tested] == 0
-            dormant &= ~refine
+            dormant = (links.visibility == 0) & ~refine
             if dormant.any():
                 hidden.append(links.select(dormant))
-                links, refine, split_rcv = links.select(~dormant), refine[~dormant], split_rcv[~dormant]
-                fresh = fresh[~dormant]
+            kept = ~refine & ~dormant
+            if kept.any():
+                settled.append(links.select(kept))
             if not refine.any() and not cl_changed:
+                links = Links.empty()
                 break
             changed = True
             passes += 1
             if not refine.any():
+                links = Links.empty()
                 continue
             sel = links.select(refine)
             by_rcv = split_rcv[refine]
@@ -574,11 +573,10 @@ def solve_hierarchical(
                                  near_rtol=LINK_NEAR_RTOL, node_exposure=h.exposure)
             streams += 2 * new.n_links
             seconds["links"] += time.perf_counter() - t1
-            new = new.select(new.unoccluded > 0)
-            links = Links.concatenate([links.select(~refine), new])
-            fresh = np.concatenate([np.zeros(int((~refine).sum()), dtype=bool), np.ones(new.n_links, dtype=bool)])
+            links = new.select(new.unoccluded > 0)
             bar.update(1)
-            bar.set_postfix(nodes=h.tree.n_nodes, links=links.n_links)
+            bar.set_postfix(nodes=h.tree.n_nodes, links=links.n_links + sum(p.n_links for p in settled))
+        links = Links.concatenate([*settled, links])
         seconds["refine"] += time.perf_counter() - t0
         # ---- solve with the current links: loosely while refinement goes on (multigridding
         # only needs the light roughly in place to refine), to rtol once it has stopped
@@ -595,10 +593,10 @@ def solve_hierarchical(
             status = "converged"
             break
         if passes >= max_refinements:
-            status = "converged"
+            status = "max_refinements"
             break
     n_final_pairs = 0
-    if final_gather and status in ("converged", "budget"):
+    if final_gather and status in ("converged", "budget", "max_refinements"):
         t0 = time.perf_counter()
         n_final_pairs = h.final_gather(links, max_pairs=max_final_pairs)
         seconds["final_gather"] = time.perf_counter() - t0
@@ -629,6 +627,7 @@ def solve_hierarchical(
         "n_element_links": links.n_links + hidden_all.n_links,
         "n_cluster_links": 0 if cl is None else cl.links.n_links + cluster_hidden.n_links,
         "n_hidden_links": hidden_all.n_links + (0 if cl is None else cluster_hidden.n_links),
+        "n_negligible_links": 0 if cl is None else cl.n_negligible,
         "n_clusters": 0 if cl is None else cl.ct.n_clusters,
         "clustering": bool(clustering),
         "n_initial_links": n_initial,
@@ -649,6 +648,9 @@ def solve_hierarchical(
                      f"(relative change {residuals[-1]:.2e} <= rtol {rtol:g})",
         "max_iterations": f"not converged after {iterations} sweeps (relative change {residuals[-1]:.2e} > rtol {rtol:g})",
         "stopped": f"stopped by the callback after {iterations} sweeps",
+        "max_refinements": f"refinement stopped at max_refinements = {max_refinements} passes with links still "
+                           f"changing; the solution is complete for the links made so far ({iterations} sweeps, "
+                           f"relative change {residuals[-1] if residuals else float('nan'):.2e})",
         "budget": f"link budget {link_budget} reached after {passes} refinement passes: the solution is complete "
                   f"for the {n_all_links()} links made so far ({iterations} sweeps, relative change "
                   f"{residuals[-1] if residuals else float('nan'):.2e})",
