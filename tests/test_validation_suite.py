@@ -125,3 +125,18 @@ def test_sweep_seconds_to_target_interpolates_in_log_log():
     # Never below the target: None ("not reached"); already below at the first point: its time.
     assert seconds_to_target([1.0, 2.0], [3.0, 2.0]) is None
     assert seconds_to_target([0.5, 2.0], [0.9, 0.1]) == 0.5
+
+
+def test_clustering_override_reaches_the_solver(cache):
+    """``--clustering on`` forces the hierarchical solver's clustering in a case: the furnace
+    then starts from one link (root cluster to itself) and still meets its tolerances (exact
+    B = E / (1 - rho) to an element mean of 2.5e-5)."""
+    from validation import cases, runner
+
+    case = cases.CASES["furnace-box-quick"]
+    assert runner.solve_options(case, "hierarchical", clustering=True)["clustering"] is True
+    result = runner.run_case(case, cache / "out", progress=False, clustering=True)
+    assert result.error is None, result.error
+    assert result.solve_options["method"] == "hierarchical"
+    assert result.stats["clustering"] and result.stats["n_initial_links"] == 1
+    assert result.passed, result.checks

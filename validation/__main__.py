@@ -1,6 +1,6 @@
 """Command line of the validation suite.
 
-``python -m validation run [--suite quick|full] [--case NAME ...] [--method dense|hierarchical] -o DIR``
+``python -m validation run [--suite quick|full] [--case NAME ...] [--method dense|hierarchical] [--clustering on|off] -o DIR``
     Run the cases, write DIR/metrics.json and DIR/index.html (images beside it); the exit status
     is 1 if any case is outside its tolerances or failed to run.
 ``python -m validation references [--suite quick|full] [--case NAME ...]``
@@ -51,6 +51,9 @@ def main(argv=None) -> int:
     run.add_argument("--case", action="append", help="case name (repeatable); overrides --suite")
     run.add_argument("--method", choices=("dense", "hierarchical"), default=None,
                      help="override every case's hradio method")
+    run.add_argument("--clustering", choices=("on", "off"), default=None,
+                     help="force the hierarchical solver's clustering on or off in every case "
+                          "(implies --method hierarchical; default: by scene size)")
     run.add_argument("-o", "--output", required=True, help="output directory")
     run.add_argument("--no-progress", action="store_true")
 
@@ -79,8 +82,11 @@ def main(argv=None) -> int:
     if args.command == "run":
         from .runner import run_suite
 
+        if args.clustering is not None and args.method == "dense":
+            raise SystemExit("--clustering applies to the hierarchical solver; drop --method dense")
+        clustering = None if args.clustering is None else args.clustering == "on"
         results = run_suite(_select(args.suite, args.case), args.output, method=args.method,
-                            progress=progress)
+                            progress=progress, clustering=clustering)
         _print_results(results)
         print(f"report: {args.output}/index.html")
         return 0 if all(r.passed for r in results) else 1

@@ -138,10 +138,14 @@ def _check(result: CaseResult) -> None:
         }
 
 
-def run_case(case: Case, output_dir, *, method: str | None = None, progress: bool = True
-             ) -> CaseResult:
+def run_case(case: Case, output_dir, *, method: str | None = None, progress: bool = True,
+             clustering: bool | None = None) -> CaseResult:
     """Run ``case``: solve and render with hradio, build (or read cached) references, measure,
-    check, and write its images into ``output_dir`` (names prefixed with the case name)."""
+    check, and write its images into ``output_dir`` (names prefixed with the case name).
+    ``clustering``: force the hierarchical solver's clustering on or off (None: the case's, or
+    the solver's default by scene size); it implies ``method="hierarchical"``."""
+    if clustering is not None and method is None:
+        method = "hierarchical"
     from . import report
     from .references import element_reference, emitter_mask, reference
 
@@ -155,7 +159,8 @@ def run_case(case: Case, output_dir, *, method: str | None = None, progress: boo
         result.timings["load"] = time.perf_counter() - clock
 
         clock = time.perf_counter()
-        result.solve_options = solve_options(case, method)
+        result.solve_options = solve_options(case, method, **({} if clustering is None else
+                                                              {"clustering": bool(clustering)}))
         solution = hradio.solve(scene, **result.solve_options)
         result.timings["solve"] = time.perf_counter() - clock
         result.stats = {"status": getattr(solution, "status", None),
@@ -229,9 +234,10 @@ def run_case(case: Case, output_dir, *, method: str | None = None, progress: boo
     return result
 
 
-def run_suite(cases, output_dir, *, method: str | None = None, progress: bool = True
-              ) -> list[CaseResult]:
-    """Run ``cases`` one after another and write ``metrics.json`` and ``index.html``."""
+def run_suite(cases, output_dir, *, method: str | None = None, progress: bool = True,
+              clustering: bool | None = None) -> list[CaseResult]:
+    """Run ``cases`` one after another and write ``metrics.json`` and ``index.html``
+    (``method`` and ``clustering`` as for :func:`run_case`)."""
     from tqdm import tqdm
 
     from . import report
@@ -240,7 +246,8 @@ def run_suite(cases, output_dir, *, method: str | None = None, progress: bool = 
     output_dir.mkdir(parents=True, exist_ok=True)
     results = []
     for case in tqdm(cases, desc="validation", unit="case", disable=not progress):
-        results.append(run_case(case, output_dir, method=method, progress=progress))
+        results.append(run_case(case, output_dir, method=method, progress=progress,
+                                clustering=clustering))
     report.write_metrics_json(output_dir / "metrics.json", results)
     report.write_index_html(output_dir / "index.html", results)
     return results

@@ -316,9 +316,11 @@ def _initial_links(h: _Hierarchy, visibility, n_rays, scale):
     return links.select(links.unoccluded > 0)
 
 
-#: Links per patch measured at eps = 1e-3 (modern hall, 57k patches: 10.7M links), used by
-#: :func:`estimate`; the count grows roughly as eps^-0.4 (Cornell box, 3e-4 .. 5e-6).
-LINKS_PER_PATCH_AT_1E3 = 190.0
+#: Links per patch measured at eps = 1e-3 with clustering (modern hall, 57,192 patches: 1.39M
+#: links, hidden ones included, December 2026), used by :func:`estimate`; the count grows as
+#: eps^-LINKS_EPS_EXPONENT (the hall: 2.25M at 1e-4, 3.61M at 1.7e-5, 3.97M at 1e-5).
+LINKS_PER_PATCH_AT_1E3 = 24.0
+LINKS_EPS_EXPONENT = 0.23
 #: Bytes per link during refinement (arrays plus the evaluation temporaries), measured.
 BYTES_PER_LINK = 700.0
 #: A hidden link (all its shadow rays blocked; see ``hidden`` in :func:`solve_hierarchical`) is
@@ -337,11 +339,12 @@ def estimate(scene: Scene, *, eps: float = DEFAULT_EPS, clustering: bool | None 
     """Rough a-priori size of a hierarchical solve: patches, links and peak memory [GiB].
 
     A model fitted to measured runs, not a bound: links ~ LINKS_PER_PATCH_AT_1E3 * patches *
-    (eps / 1e-3)^-0.4 with clustering; without it the k (k - 1) initial links come first."""
+    (eps / 1e-3)^-LINKS_EPS_EXPONENT with clustering; without it the k (k - 1) initial links
+    come first."""
     k = int(patches_of(scene).n_patches)
     if clustering is None:
         clustering = k > CLUSTER_MIN_PATCHES
-    links = LINKS_PER_PATCH_AT_1E3 * k * (eps / 1e-3) ** -0.4
+    links = LINKS_PER_PATCH_AT_1E3 * k * (eps / 1e-3) ** -LINKS_EPS_EXPONENT
     if not clustering:
         links = max(links, float(k) * (k - 1))
     return {"patches": k, "links": links, "memory_gib": links * BYTES_PER_LINK / 2**30, "clustering": clustering}
