@@ -111,28 +111,53 @@ def _patch_luminance(sol):
     return np.bincount(pid, A * Y, k) / w, w
 
 
-def test_negligible_near_field_loses_at_most_its_bound(tmp_path, monkeypatch):
-    """A non-admissible cluster link whose source sends out at most eps * P (times the receiver's
-    reflectance) is left unopened and carries nothing (hradio.solve.clustering, NEGLIGIBLE_SHARE).
-    It can only lose light, never create it, and what it loses falls with eps: in the generated
-    closed room (1009 triangles, eps 1e-4) dropping them changes absorbed / emitted by 0.2% and the
-    patches' luminance by 0.6% (area-weighted mean), measured; limits 1% and 2%. Without it
-    (NEGLIGIBLE_SHARE = 0) every non-admissible link is opened."""
+def _box_with_a_fine_cube(n=12):
+    """Closed 1 m box (inward faces, rho 0.5) lit by its ceiling (E = 1), holding a 0.1 m cube
+    (outward, rho 0.8) whose faces are n x n grids of quads: 12 n^2 small triangles."""
+    tris = [t for q in box_quads((1.0, 1.0, 1.0)).values() for t in quad_triangles(q)]
+    emission = [np.ones(3) if np.allclose([c[1] for c in t], 1.0) else np.zeros(3) for t in tris]
+    reflectance = [np.full(3, 0.5)] * len(tris)
+    lo = np.array([0.45, 0.0, 0.45])
+    for q in box_quads((0.1, 0.1, 0.1)).values():
+        q = q[::-1] + lo  # outward
+        u, v = q[1] - q[0], q[3] - q[0]
+        for i in range(n):
+            for j in range(n):
+                p0 = q[0] + u * i / n + v * j / n
+                tris += quad_triangles(np.array([p0, p0 + u / n, p0 + u / n + v / n, p0 + v / n]))
+                emission += [np.zeros(3)] * 2
+                reflectance += [np.full(3, 0.8)] * 2
+    return array_scene(tris, np.array(reflectance), np.array(emission))
+
+
+def test_negligible_near_field_loses_at_most_its_bound(monkeypatch):
+    """A non-admissible cluster link between two ends no larger than the minimum element area,
+    whose receiver could take at most eps * P from its source, is left unopened and carries
+    nothing (hradio.solve.clustering, NEGLIGIBLE_SHARE / NEGLIGIBLE_AREA): it can only lose
+    light, never create it, and saves the links of a finely tessellated object's own near field.
+    Box with a 1,728-triangle cube, min_area 1e-3 m^2 (the cube's leaf clusters are smaller):
+    2,739 links dropped, 40k links in all instead of 62k; absorbed / emitted changes by 0.05% and
+    the cube's mean luminance by 0.09% (measured); limits 0.5% and 1%. With NEGLIGIBLE_SHARE = 0
+    none is dropped."""
     clustering = __import__("importlib").import_module("hradio.solve.clustering")
-    scene = _generated_room(tmp_path)
-    kw = dict(eps=1e-4, clustering=True, final_gather=False)
+    scene = _box_with_a_fine_cube()
+    kw = dict(eps=1e-3, clustering=True, min_area=1e-3, final_gather=False)
     with_drop = hradio.solve(scene, **kw)
     monkeypatch.setattr(clustering, "NEGLIGIBLE_SHARE", 0.0)
     without = hradio.solve(scene, **kw)
-    assert with_drop.stats["n_negligible_links"] > 1000
+    assert with_drop.stats["n_negligible_links"] > 100
     assert without.stats["n_negligible_links"] == 0
+    assert with_drop.stats["n_links"] < without.stats["n_links"]
     a, b = with_drop.power(), without.power()
     assert (a["absorbed"] <= b["absorbed"] * (1 + 1e-9)).all(), (a["absorbed"], b["absorbed"])
     ratio_a, ratio_b = a["absorbed"] / a["emitted"], b["absorbed"] / b["emitted"]
-    assert np.abs(ratio_a - ratio_b).max() < 0.01, (ratio_a, ratio_b)
+    assert np.abs(ratio_a - ratio_b).max() < 0.005, (ratio_a, ratio_b)
     ya, w = _patch_luminance(with_drop)
     yb, _ = _patch_luminance(without)
-    assert (w * np.abs(ya / yb - 1)).sum() / w.sum() < 0.02
+    cube = np.arange(len(ya)) >= 12
+    mean_a = (w * ya)[cube].sum() / w[cube].sum()
+    mean_b = (w * yb)[cube].sum() / w[cube].sum()
+    assert abs(mean_a / mean_b - 1) < 0.01, (mean_a, mean_b)
 
 
 def test_clustered_transfer_keeps_the_energy_of_a_closed_room(tmp_path):
@@ -141,9 +166,9 @@ def test_clustered_transfer_keeps_the_energy_of_a_closed_room(tmp_path):
     gives 111.0 / 110.9 W in red, measured). With clustering the far exchanges stay on cluster
     links (point approximation at the centres' distance; exact cosines for ends of up to 64
     patches, the flat + isotropic source and second-order receiver above), and the near field of
-    dim clusters is dropped as negligible (test above): the error falls as eps refines them,
-    measured 11% at eps 1e-3 and 2.1% at 1e-4 (6% and 1.7% before the negligible links); limits
-    3% at 1e-4 and a smaller error than at 1e-3. (The earlier isotropic source with a first-order receiver fit, a strict
+    the finest clusters may be dropped as negligible (test above): the
+    error falls as eps refines them, measured 6% at eps 1e-3 and 1.7% at 1e-4; limits 3% at 1e-4
+    and a smaller error than at 1e-3. (The earlier isotropic source with a first-order receiver fit, a strict
     bound, lost 25% at 1e-3.)"""
     scene = _generated_room(tmp_path)
     errors = []

@@ -159,6 +159,12 @@ def test_stats_and_options():
         hradio.solve(scene, eps=0)
     h1 = hradio.solve(scene, eps=1e-4, max_iterations=1)
     assert h1.status == "max_iterations" and not h1.success
+    # the refinement pass limit ends the solve with its own status, the solution complete for
+    # the links made so far (coarser than eps asked for)
+    h2 = hradio.solve(scene, eps=1e-4, max_refinements=2)
+    assert h2.status == "max_refinements" and not h2.success and "max_refinements" in h2.message
+    assert h2.stats["refinement_passes"] == 2 and h2.n_elements < h.n_elements
+    assert np.isfinite(h2.radiosity).all()
 
 
 def test_furnace_per_element_error_with_child_weights():

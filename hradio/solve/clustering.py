@@ -43,15 +43,18 @@ distance floored at r_R + r_S (a self-link at 2 r), which keeps it finite and bo
 
 Admissibility: the point approximation is used only when d > ADMISSIBILITY * (r_R + r_S) (so a
 receiver inside a source cluster's bounding sphere can never receive its own light); closer
-links, and a cluster's self-link, are opened, unless they are *negligible*: all the power the
-source sends out, times the receiver's reflectance, rho_R P_S, is at most NEGLIGIBLE_SHARE * eps *
-P. Whatever the geometry, R cannot receive more than everything S emits, so such a link is left
-unopened and carries nothing (it loses at most that bound, and never creates light); it waits
-with the hidden links and is tested again with each new radiosity (at first only the lights
-emit, so nothing is dropped for good). This is what keeps a detailed, dim object from being
-linked patch by patch with its own neighbours: the modern hall's five lamp holders (5,184
-triangles each, 7 mm median) had filled the link budget with such pairs (6.4M element links
-before, 2.1M after, at eps 1e-4). Otherwise the link's error is estimated as
+links, and a cluster's self-link, are opened, unless they are *negligible*: both ends are no
+larger than NEGLIGIBLE_AREA times the solve's minimum element area (finer than any element the
+solve may make), and the power the receiver could take from the source, rho_R min(P_S,
+A_R Bmax_S) (all the source emits, or the brightest of its radiosity over the receiver's whole
+hemisphere), is below NEGLIGIBLE_SHARE * eps * P. Such a link is left unopened and carries
+nothing (it loses at most that bound, and never creates light); it waits with the hidden links
+and is tested again with each new radiosity (at first only the lights emit, so nothing is
+dropped for good). This keeps a finely tessellated object (the modern hall's lamp holders:
+10,368 patches of 6e-6 m^2 each) from being linked patch by patch with its own neighbours. The
+area condition matters: without it (only the power bound), whole groups of ordinary patches
+lost their near field, and a generated 16k-triangle room absorbed 75% of the emitted light at
+eps 1e-3 instead of 97%. Otherwise the link's error is estimated as
 rho_R Phi A_proj,R ((r_R + r_S) / d + u), u the visibility uncertainty (1 for partial, 1/(n+2)
 for unanimous rays), and refined when it exceeds eps * P like element links. The end with the
 larger bounding radius is opened; element ends are left to the element oracle.
@@ -68,10 +71,14 @@ from ..segments import segment_arange
 
 #: A cluster link is kept only if the centres are farther apart than this times r_R + r_S.
 ADMISSIBILITY = 1.5
-#: A non-admissible link is not opened when all its source emits, times the receiver's
-#: reflectance, is at most this fraction of eps times the scene's power: the near field of
-#: small, dim objects (a lamp holder of 5k triangles) would otherwise be linked patch by patch.
+#: A non-admissible link is not opened when the power its receiver could take from its source
+#: (times the receiver's reflectance) is below this fraction of eps times the scene's power ...
 NEGLIGIBLE_SHARE = 1.0
+#: ... and both its ends are at most this many times the solve's minimum element area (10 was
+#: tried on the hall: more of its lamp holders' near field dropped, 3.87M links instead of 5.03M
+#: at eps 1e-4, but CIEDE2000 2.35 instead of 2.23: the holders' inner bounces carry the light
+#: of the spots inside them out into the hall).
+NEGLIGIBLE_AREA = 1.0
 #: Cluster ends with at most this many patches are evaluated patch by patch in the sweeps
 #: (exact cosines at both ends; larger ones use the flat + isotropic source and the
 #: second-order receiver), within EXACT_ENTRIES (link, patch) entries per end in all, smallest
@@ -329,6 +336,34 @@ class Clustering:
         P[~c] = nodes.areas[e] * (B if Bx is None else Bx)[e].max(axis=1)
         return P
 
+    def _area(self, ends, nodes):
+        """Surface area [m^2] of each end: its patches' for a cluster, its own for an element."""
+        ends = np.asarray(ends)
+        c = ends < 0
+        return np.where(c, self.ct.area[cluster_index(np.minimum(ends, -1))], nodes.areas[np.maximum(ends, 0)])
+
+    def _max_radiosity(self, ends, nodes, B, Bx=None, spread=None):
+        """Largest radiosity [W/m^2] (max over channels) on each end: over a cluster's patches,
+        each patch's (exposed) radiosity plus the spread of its leaves (``spread``, max - min
+        over a node's leaves; 0 when not given), which bounds its brightest leaf."""
+        Bx = B if Bx is None else Bx
+        top = Bx.max(axis=1) + (0.0 if spread is None else spread.max(axis=1))
+        ends = np.asarray(ends)
+        c = ends < 0
+        out = np.empty(len(ends))
+        if c.any():
+            ci = cluster_index(ends[c])
+            patch_top = np.append(top[: self.n_patches][self.ct.order], 0.0)  # a dummy for stop = n
+            per = np.zeros(self.ct.n_clusters)
+            for lev in np.unique(self.ct.level[ci]):  # ranges of one level are disjoint, ascending
+                ids = np.unique(ci[self.ct.level[ci] == lev])
+                ids = ids[np.argsort(self.ct.start[ids], kind="stable")]
+                bounds = np.stack([self.ct.start[ids], self.ct.stop[ids]], axis=1).ravel()
+                per[ids] = np.maximum.reduceat(patch_top, bounds)[::2]
+            out[c] = per[ci]
+        out[~c] = top[ends[~c]]
+        return out
+
     def _aproj(self, links, w, cr, nodes):
         a = np.empty(links.n_links)
         a[cr] = self.ct.projected_area(cluster_index(links.receiver[cr]), w[cr])
@@ -419,7 +454,8 @@ class Clustering:
     def n_negligible(self) -> int:
         return sum(part.n_links for part in self._negligible)
 
-    def refine(self, nodes, B, reflectance_max, *, eps, total_power, max_new: int | None = None, Bx=None):
+    def refine(self, nodes, B, reflectance_max, *, eps, total_power, max_new: int | None = None, Bx=None,
+               spread=None, min_area=None):
         """One pass: open the cluster links that must or should be opened. Returns the new
         element <- element pairs (receiver, source) for the element-link evaluator, and whether
         anything changed."""
@@ -445,8 +481,14 @@ class Clustering:
         # a non-admissible link whose source cannot send the receiver more than a negligible
         # power (everything it emits, rho_R P_S, bounds it) is left unopened and carries
         # nothing: it waits with the hidden links and is tested again with the next radiosity
-        P_S = self._source_power(L.source, nodes, B, Bx)
-        negligible = ~admissible & (rho * P_S <= NEGLIGIBLE_SHARE * eps * total_power)
+        negligible = ~admissible
+        if min_area is not None:  # both ends small: a few of the finest elements the solve may make
+            small = NEGLIGIBLE_AREA * min_area
+            negligible &= (self._area(L.receiver, nodes) <= small) & (self._area(L.source, nodes) <= small)
+        if negligible.any():
+            bound = rho * np.minimum(self._source_power(L.source, nodes, B, Bx),
+                                     self._area(L.receiver, nodes) * self._max_radiosity(L.source, nodes, B, Bx, spread))
+            negligible &= bound < NEGLIGIBLE_SHARE * eps * total_power
         open_ = (~admissible & ~negligible) | (admissible & (err > eps * total_power))
         if max_new is not None:  # the link budget: open only the worst links it still allows
             counts = self.ct.child_ptr[1:] - self.ct.child_ptr[:-1]

@@ -526,7 +526,8 @@ def solve_hierarchical(
             if cl is not None:  # open cluster links; element pairs join the element links
                 t1 = time.perf_counter()
                 er, es, cl_changed = cl.refine(h.nodes, h.B, h.nodes.reflectance.max(axis=1), Bx=h.Bx, eps=eps,
-                                               total_power=total_power, max_new=link_budget - n_all_links(settled))
+                                               total_power=total_power, max_new=link_budget - n_all_links(settled),
+                                               spread=h.spread, min_area=min_area)
                 budget_hit |= cl.budget_limited
                 if er.size:
                     new = evaluate_links(er, es, h.nodes.vertices, h.nodes.normals, visibility, n_rays=n_rays,
