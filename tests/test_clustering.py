@@ -142,6 +142,7 @@ def test_negligible_near_field_loses_at_most_its_bound(monkeypatch):
     clustering = __import__("importlib").import_module("hradio.solve.clustering")
     scene = _box_with_a_fine_cube()
     kw = dict(eps=1e-3, clustering=True, min_area=1e-3, final_gather=False)
+    monkeypatch.setattr(clustering, "NEGLIGIBLE_SHARE", 1.0)  # off by default (see its comment)
     with_drop = hradio.solve(scene, **kw)
     monkeypatch.setattr(clustering, "NEGLIGIBLE_SHARE", 0.0)
     without = hradio.solve(scene, **kw)

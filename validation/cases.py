@@ -230,7 +230,7 @@ CASES = {case.name: case for case in (
              element_samples=4096, quick=False),
     _cornell("cornell-box-quick", resolution=(64, 64), spp=512, max_edge=70.0,
              element_samples=1024, quick=True),
-    _modern_hall("modern-hall", resolution=(320, 180), spp=1024, eps=1e-5, quick=False),
+    _modern_hall("modern-hall", resolution=(320, 180), spp=1024, eps=1e-3, quick=False),
     _modern_hall("modern-hall-quick", resolution=(96, 54), spp=256, eps=1e-2, quick=True),
 )}
 

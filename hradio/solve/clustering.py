@@ -73,7 +73,12 @@ from ..segments import segment_arange
 ADMISSIBILITY = 1.5
 #: A non-admissible link is not opened when the power its receiver could take from its source
 #: (times the receiver's reflectance) is below this fraction of eps times the scene's power ...
-NEGLIGIBLE_SHARE = 1.0
+#: OFF by default (0): with it on (1.0) the modern hall no longer stops at the link budget and
+#: refines far enough for its sweeps to diverge at eps 1e-5 and at the default eps (relative
+#: change 4e-2 after 1000 sweeps, a white image; measured 16 December 2026), most likely the
+#: cluster transfer's small energy excess fed back in its lamp holders of reflectance 0.999.
+#: Until cluster transfers are made conservative per source, set it to 1.0 only to experiment.
+NEGLIGIBLE_SHARE = 0.0
 #: ... and both its ends are at most this many times the solve's minimum element area (10 was
 #: tried on the hall: more of its lamp holders' near field dropped, 3.87M links instead of 5.03M
 #: at eps 1e-4, but CIEDE2000 2.35 instead of 2.23: the holders' inner bounces carry the light
