@@ -316,11 +316,12 @@ def _initial_links(h: _Hierarchy, visibility, n_rays, scale):
     return links.select(links.unoccluded > 0)
 
 
-#: Links per patch measured at eps = 1e-3 with clustering (modern hall, 57,192 patches: 1.39M
-#: links, hidden ones included, December 2026), used by :func:`estimate`; the count grows as
-#: eps^-LINKS_EPS_EXPONENT (the hall: 2.25M at 1e-4, 3.61M at 1.7e-5, 3.97M at 1e-5).
-LINKS_PER_PATCH_AT_1E3 = 24.0
-LINKS_EPS_EXPONENT = 0.23
+#: Links per patch measured at eps = 1e-3 (modern hall, 57k patches: 10.7M links), used by
+#: :func:`estimate`; the count grows roughly as eps^-LINKS_EPS_EXPONENT (Cornell box, 3e-4 ..
+#: 5e-6). (With the experimental negligible near field on, the hall needs 24 per patch at 1e-3
+#: and grows as eps^-0.23.)
+LINKS_PER_PATCH_AT_1E3 = 190.0
+LINKS_EPS_EXPONENT = 0.4
 #: Bytes per link during refinement (arrays plus the evaluation temporaries), measured.
 BYTES_PER_LINK = 700.0
 #: A hidden link (all its shadow rays blocked; see ``hidden`` in :func:`solve_hierarchical`) is
