@@ -486,8 +486,8 @@ class Clustering:
         # a non-admissible link whose source cannot send the receiver more than a negligible
         # power (everything it emits, rho_R P_S, bounds it) is left unopened and carries
         # nothing: it waits with the hidden links and is tested again with the next radiosity
-        negligible = ~admissible
-        if min_area is not None:  # both ends small: a few of the finest elements the solve may make
+        negligible = ~admissible & (NEGLIGIBLE_SHARE > 0)  # off by default: nothing to compute
+        if min_area is not None and negligible.any():  # both ends small: a few of the finest elements the solve may make
             small = NEGLIGIBLE_AREA * min_area
             negligible &= (self._area(L.receiver, nodes) <= small) & (self._area(L.source, nodes) <= small)
         if negligible.any():
