@@ -83,6 +83,24 @@ class ClusterTree:
         return np.clip(est, a / 16.0, a)
 
 
+def reduce_ranges(ufunc, values: np.ndarray, start, stop, level, ids) -> np.ndarray:
+    """``ufunc.reduce`` (np.minimum, np.maximum, ...) of ``values`` (in patch order) over the
+    patch ranges [start, stop) of clusters ``ids``, one ``reduceat`` per tree level (the ranges
+    of one level are disjoint and ascending); returns one row per entry of ``ids``."""
+    ids = np.asarray(ids, dtype=np.int64)
+    padded = np.concatenate([values, np.zeros((1,) + values.shape[1:])])  # stop = n stays valid
+    out = np.empty((len(ids),) + values.shape[1:])
+    for lev in np.unique(level[ids]):
+        pick = np.nonzero(level[ids] == lev)[0]
+        uniq, back = np.unique(ids[pick], return_inverse=True)
+        srt = np.argsort(start[uniq], kind="stable")
+        bounds = np.stack([start[uniq[srt]], stop[uniq[srt]]], axis=1).ravel()
+        red = np.empty((len(uniq),) + values.shape[1:])
+        red[srt] = ufunc.reduceat(padded, bounds, axis=0)[::2]
+        out[pick] = red[back]
+    return out
+
+
 def build_clusters(vertices: np.ndarray, areas: np.ndarray, normals: np.ndarray, *, leaf_size: int = LEAF_SIZE) -> ClusterTree:
     """Octree clusters over patches given by their (n, 3, 3) oriented corners."""
     n = vertices.shape[0]
@@ -140,16 +158,9 @@ def build_clusters(vertices: np.ndarray, areas: np.ndarray, normals: np.ndarray,
     child_ptr = np.searchsorted(owners, np.arange(m + 1))
     # geometry per cluster from its contiguous patch range
     v = vertices[order]
-    lo_p = np.vstack([v.min(axis=1), np.zeros((1, 3))])  # a dummy row so stop = n is a valid index
-    hi_p = np.vstack([v.max(axis=1), np.zeros((1, 3))])
-    vmin = np.empty((m, 3))
-    vmax = np.empty((m, 3))
-    for lev in np.unique(level):  # ranges of one level are disjoint and ascending
-        ids = np.nonzero(level == lev)[0]
-        ids = ids[np.argsort(start[ids], kind="stable")]
-        bounds = np.stack([start[ids], stop[ids]], axis=1).ravel()
-        vmin[ids] = np.minimum.reduceat(lo_p, bounds, axis=0)[::2]
-        vmax[ids] = np.maximum.reduceat(hi_p, bounds, axis=0)[::2]
+    ids = np.arange(m)
+    vmin = reduce_ranges(np.minimum, v.min(axis=1), start, stop, level, ids)
+    vmax = reduce_ranges(np.maximum, v.max(axis=1), start, stop, level, ids)
     a = areas[order]
     csum = np.concatenate([[0.0], np.cumsum(a)])
     area = csum[stop] - csum[start]

@@ -66,7 +66,7 @@ import dataclasses
 
 import numpy as np
 
-from ..clusters import ClusterTree
+from ..clusters import ClusterTree, reduce_ranges
 from ..segments import segment_arange
 
 #: A cluster link is kept only if the centres are farther apart than this times r_R + r_S.
@@ -357,15 +357,9 @@ class Clustering:
         c = ends < 0
         out = np.empty(len(ends))
         if c.any():
-            ci = cluster_index(ends[c])
-            patch_top = np.append(top[: self.n_patches][self.ct.order], 0.0)  # a dummy for stop = n
-            per = np.zeros(self.ct.n_clusters)
-            for lev in np.unique(self.ct.level[ci]):  # ranges of one level are disjoint, ascending
-                ids = np.unique(ci[self.ct.level[ci] == lev])
-                ids = ids[np.argsort(self.ct.start[ids], kind="stable")]
-                bounds = np.stack([self.ct.start[ids], self.ct.stop[ids]], axis=1).ravel()
-                per[ids] = np.maximum.reduceat(patch_top, bounds)[::2]
-            out[c] = per[ci]
+            ct = self.ct
+            out[c] = reduce_ranges(np.maximum, top[: self.n_patches][ct.order], ct.start, ct.stop, ct.level,
+                                   cluster_index(ends[c]))
         out[~c] = top[ends[~c]]
         return out
 
@@ -483,16 +477,19 @@ class Clustering:
         u = np.where(partial, 1.0, 1.0 / (self.n_rays + 2.0))
         aproj = self._aproj(L, w, cr, nodes)
         err = rho * Phi_open.max(axis=1) * aproj * ((r_R + r_S) / d + u)
-        # a non-admissible link whose source cannot send the receiver more than a negligible
-        # power (everything it emits, rho_R P_S, bounds it) is left unopened and carries
-        # nothing: it waits with the hidden links and is tested again with the next radiosity
-        negligible = ~admissible & (NEGLIGIBLE_SHARE > 0)  # off by default: nothing to compute
-        if min_area is not None and negligible.any():  # both ends small: a few of the finest elements the solve may make
-            small = NEGLIGIBLE_AREA * min_area
-            negligible &= (self._area(L.receiver, nodes) <= small) & (self._area(L.source, nodes) <= small)
+        # a non-admissible link between small ends whose receiver cannot take more than a
+        # negligible power from its source (rho_R min(P_S, A_R Bmax_S) bounds it) is left
+        # unopened and carries nothing: it waits with the hidden links and is tested again with
+        # the next radiosity (off by default, see NEGLIGIBLE_SHARE)
+        negligible = ~admissible & (NEGLIGIBLE_SHARE > 0)
+        if negligible.any():
+            A_R = self._area(L.receiver, nodes)
+            if min_area is not None:  # both ends within a few of the finest elements
+                small = NEGLIGIBLE_AREA * min_area
+                negligible &= (A_R <= small) & (self._area(L.source, nodes) <= small)
         if negligible.any():
             bound = rho * np.minimum(self._source_power(L.source, nodes, B, Bx),
-                                     self._area(L.receiver, nodes) * self._max_radiosity(L.source, nodes, B, Bx, spread))
+                                     A_R * self._max_radiosity(L.source, nodes, B, Bx, spread))
             negligible &= bound < NEGLIGIBLE_SHARE * eps * total_power
         open_ = (~admissible & ~negligible) | (admissible & (err > eps * total_power))
         if max_new is not None:  # the link budget: open only the worst links it still allows
