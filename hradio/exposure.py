@@ -42,6 +42,11 @@ EXPOSURE_SAMPLES = 16
 #: Points for a second, finer estimate of the elements the first found partly buried (0 < e < 1):
 #: only those have a noisy exposure, and E + (B - E) / e divides by it.
 PARTIAL_SAMPLES = 64
+#: Rays per element for its enclosed fraction (:meth:`Exposure.enclosure`): with 64 an element
+#: that sees the void through a fraction q of its hemisphere is taken for enclosed with
+#: probability (1 - q)^64, so the expected error of the closure it is given is at most
+#: max_q q (1 - q)^64 = 0.6% (at q = 1/65).
+ENCLOSURE_SAMPLES = 64
 #: Rays per Mitsuba call.
 BATCH_RAYS = 1 << 22
 
@@ -75,6 +80,9 @@ class Exposure:
         self.seed = int(seed)
         self.visibility = visibility
         self.inside = inside_sides(scene)
+        refl, emis = scene.reflectance, scene.emission
+        #: (n_triangles, 2) True for the sides that are patches (they reflect or emit).
+        self.carries = (refl.max(axis=2) > 0) | (emis.max(axis=2) > 0)
         self.rays_traced = 0
         self.any_inside = bool(self.inside.any())
 
@@ -91,12 +99,21 @@ class Exposure:
             out[part] = self._estimate(vertices[part], normals[part], ids[part], self.partial_samples, 1)
         return out
 
-    def _estimate(self, vertices, normals, ids, m, round_):
+    def enclosure(self, vertices: np.ndarray, normals: np.ndarray, ids: np.ndarray, *,
+                  samples: int = ENCLOSURE_SAMPLES) -> np.ndarray:
+        """Enclosed fraction (n,) of elements: of ``samples`` cosine-distributed rays from
+        stratified points on each element, the share of those not buried (see above) that hit
+        the radiosity side of a patch. It estimates sum_j F_ij, all that the element's links can
+        gather (1 in an enclosure; rays that escape or hit a black surface lower it). 1 for an
+        element wholly buried (nothing to gather, nothing to bound)."""
+        return self._estimate(vertices, normals, ids, samples, 2, which=1)
+
+    def _estimate(self, vertices, normals, ids, m, round_, which=0):
         out = np.empty(len(vertices))
         per = max(1, BATCH_RAYS // m)
         for s in range(0, len(vertices), per):  # batches of elements, each one drjit kernel
             e = min(len(vertices), s + per)
-            out[s:e] = self._batch(vertices[s:e], normals[s:e], ids[s:e], m, round_)
+            out[s:e] = self._batch(vertices[s:e], normals[s:e], ids[s:e], m, round_)[which]
         self.rays_traced += len(vertices) * m
         return out
 
@@ -131,7 +148,15 @@ class Exposure:
         back = hit & (dr.dot(its.n, d) > 0)
         inside_back = dr.gather(mi.Bool, mi.Bool(np.ascontiguousarray(self.inside[:, 1])), prim, hit)
         buried = back & inside_back
+        # the side that the ray hits is a patch (its radiosity side faces the ray's origin)
+        carries = mi.Bool(np.ascontiguousarray(self.carries.ravel()))
+        patch = hit & dr.gather(mi.Bool, carries, prim * 2 + dr.select(back, mi.UInt32(1), mi.UInt32(0)), hit)
         count = dr.zeros(mi.Float, k)
+        seen = dr.zeros(mi.Float, k)
         dr.scatter_reduce(dr.ReduceOp.Add, count, dr.select(buried, 1.0, 0.0), elem)
-        dr.eval(count)
-        return 1.0 - count.numpy().astype(np.float64) / m
+        dr.scatter_reduce(dr.ReduceOp.Add, seen, dr.select(patch & ~buried, 1.0, 0.0), elem)
+        dr.eval(count, seen)
+        buried_n = count.numpy().astype(np.float64)
+        exposed_n = m - buried_n
+        enclosed = np.where(exposed_n > 0, seen.numpy() / np.where(exposed_n > 0, exposed_n, 1.0), 1.0)
+        return 1.0 - buried_n / m, enclosed

@@ -77,6 +77,30 @@ def test_cluster_transfers_create_no_energy():
     np.testing.assert_allclose(mean_B, 2.0, rtol=5e-2)
 
 
+def test_closure_makes_the_clustered_furnace_exact():
+    """Closure (hradio.solve.hierarchical, closure=True): every leaf of the closed furnace filled
+    with objects is enclosed, so its links are scaled to gather exactly what a uniform
+    environment sends, sum_s F_ls = 1, and B = E / (1 - rho) = 2 is then a fixed point of the
+    sweeps whatever the errors of the far-field cluster model. Measured at eps 1e-3, left out
+    the cube faces flush with the walls (coplanar contact, nothing to gather: B = 1): median
+    element error 5e-7 with closure, 1.2% without; area mean 0.7% with (the elements beside the
+    contact faces), 2.2% without. Limits: median 1e-5 with, and a mean at most half the one
+    without."""
+    scene = _furnace_with_objects()
+    errors = {}
+    for closure in (False, True):
+        sol = hradio.solve(scene, eps=1e-3, clustering=True, closure=closure)
+        e = np.abs(sol.radiosity / 2.0 - 1.0).max(axis=1)
+        A = sol.element_areas
+        free = e < 0.4  # the contact faces gather nothing (B = E = 1, error 0.5)
+        assert free.mean() > 0.9
+        errors[closure] = (float(np.median(e[free])), float((e * A)[free].sum() / A[free].sum()))
+    assert sol.stats["n_closure_raised"] > 0 and sol.stats["n_closure_capped"] > 0
+    assert sol.stats["max_closure"] > 1.0  # some leaves' links over-delivered before the cap
+    assert errors[True][0] < 1e-5 and errors[False][0] > 1e-3, errors
+    assert errors[True][1] < 0.5 * errors[False][1], errors
+
+
 def test_link_budget_gives_a_coarser_complete_solution():
     scene = _furnace_with_objects()
     full = hradio.solve(scene, eps=1e-3, clustering=True)
@@ -168,8 +192,10 @@ def test_clustered_transfer_keeps_the_energy_of_a_closed_room(tmp_path):
     links (point approximation at the centres' distance; exact cosines for ends of up to 64
     patches, the flat + isotropic source and second-order receiver above), and the near field of
     the finest clusters may be dropped as negligible (test above): the
-    error falls as eps refines them, measured 6% at eps 1e-3 and 1.7% at 1e-4; limits 3% at 1e-4
-    and a smaller error than at 1e-3. (The earlier isotropic source with a first-order receiver fit, a strict
+    error falls as eps refines them. Measured with the closure scaling (the default): 0.976 at
+    eps 1e-3 and 1.008 at 1e-4 (closure fixes each leaf's sum of form factors, not each source's,
+    so it can overshoot slightly); without it 0.940 and 0.982. Limits 3% at 1e-4 and a smaller
+    error than at 1e-3. (The earlier isotropic source with a first-order receiver fit, a strict
     bound, lost 25% at 1e-3.)"""
     scene = _generated_room(tmp_path)
     errors = []

@@ -93,3 +93,36 @@ def test_furnace_with_a_block_on_the_floor():
     w = A[part] * on.exposure[part]
     assert abs(np.sum(w * shown) / w.sum() - 2.0) < 0.2
     assert shown.min() > 1.6
+
+
+def _enclosure_of(scene, triangles, copies):
+    """Mean enclosed fraction of ``triangles`` (rows of scene.vertices), each sampled ``copies``
+    times with independent streams (node ids)."""
+    from hradio.mesh import make_elements, patches_of
+
+    patches = patches_of(scene)
+    idx = np.repeat(np.asarray(triangles), copies)
+    el = make_elements(scene, patches, idx, np.zeros(len(idx), np.int64), np.zeros((len(idx), 3), np.int64))
+    sampler = Exposure(scene, Visibility(scene))
+    return sampler.enclosure(el.vertices, el.normals, np.arange(len(idx)))
+
+
+def test_enclosed_fraction_is_the_form_factor_to_the_patches():
+    """Exposure.enclosure estimates sum_j F_ij over the patches, which the closure of the
+    hierarchical solver uses (hradio.solve.hierarchical, closure). Two parallel unit squares one
+    unit apart, facing each other: F = 0.19982 (Howell's catalogue, parallel equal squares, X = Y = 1;
+    measured 0.1992); 2 x 256
+    element samples of 64 rays, binomial sigma 0.0022, limit 0.01. Inside a closed box every ray
+    hits a patch: exactly 1. With the top square black (no patch) nothing is hit: exactly 0."""
+    floor = np.array([[0, 0, 0], [1, 0, 0], [1, 0, 1], [0, 0, 1]], float)[::-1]  # faces +y
+    top = np.array([[0, 1, 0], [1, 1, 0], [1, 1, 1], [0, 1, 1]], float)  # faces -y
+    tris = quad_triangles(floor) + quad_triangles(top)
+    plates = array_scene(tris, 0.5, 0.0)
+    assert np.allclose(np.cross(plates.vertices[0, 1] - plates.vertices[0, 0],
+                                plates.vertices[0, 2] - plates.vertices[0, 0])[1], 1.0)  # floor faces +y
+    f = _enclosure_of(plates, [0, 1], 256)
+    assert abs(f.mean() - 0.19982) < 0.01, f.mean()
+    black_top = array_scene(tris, np.array([[0.5] * 3] * 2 + [[0.0] * 3] * 2), 0.0)
+    assert (_enclosure_of(black_top, [0, 1], 4) == 0.0).all()
+    box = array_scene([t for q in box_quads((1.0, 2.0, 3.0)).values() for t in quad_triangles(q)], 0.5, 0.0)
+    assert (_enclosure_of(box, np.arange(12), 4) == 1.0).all()

@@ -44,6 +44,7 @@ from ..links import Links, evaluate_links
 from ..mesh import Elements, make_elements, patches_of
 from ..refine import get_oracle
 from ..scene import Scene
+from .acceleration import Anderson
 from .state import SolverState, check_stopping, relative_change
 
 #: Default minimum element area, as a fraction of the total area of all patches.
@@ -82,8 +83,10 @@ class _Hierarchy:
     parent's gathered irradiance that a node receives (1 for roots and where exposure is off).
     """
 
-    def __init__(self, scene: Scene, exposure=None):
+    def __init__(self, scene: Scene, exposure=None, enclosure=None):
         self.scene = scene
+        #: sampler of the nodes' enclosed fraction (``Exposure``; None: closure only capped)
+        self.enclosure_sampler = enclosure
         self.patches = patches_of(scene)
         self.tree = ElementTree.roots(self.patches.n_patches)
         self.nodes = make_elements(scene, self.patches, self.tree.patch, self.tree.level, self.tree.cell)
@@ -93,6 +96,7 @@ class _Hierarchy:
         self.B = self.nodes.emission.copy()
         self.Bx = self.B.copy()
         self.spread = np.zeros_like(self.B)
+        self.enclosed = np.full(self.tree.n_nodes, np.nan)  # measured lazily, for leaves
 
     def _exposure(self, ids):
         if self.exposure_sampler is None:
@@ -120,6 +124,7 @@ class _Hierarchy:
             self.B = np.concatenate([self.B, self.B[t.parent[new]]])
             self.Bx = np.concatenate([self.Bx, self.Bx[t.parent[new]]])
             self.spread = np.concatenate([self.spread, np.zeros((len(new), 3))])
+            self.enclosed = np.concatenate([self.enclosed, np.full(len(new), np.nan)])
 
     def _slots(self, nodes, weights):
         """Per-link child columns (vertex order of the node's corners) -> tree slot order: a
@@ -258,22 +263,83 @@ class _Hierarchy:
         self._plan = (src_link, src_node, src_coef, target, link, weight)
         return self._plan
 
+    def irradiance(self, links: Links, extra: np.ndarray | None = None, Bx: np.ndarray | None = None):
+        """Gather + push: the irradiance H (n_nodes, 3) [W/m^2, area mean] every node receives
+        over ``links`` from the exposed radiosity ``Bx`` (default the current one), plus what
+        its ancestors received. ``extra``: irradiance gathered elsewhere (cluster links)."""
+        t = self.tree
+        n = t.n_nodes
+        Bx = self.Bx if Bx is None else Bx
+        H = np.zeros((n, 3)) if extra is None else extra.copy()
+        src_link, src_node, src_coef, target, link, weight = self._gather_plan(links)
+        for c in range(3):  # colour channels
+            S = np.bincount(src_link, weights=src_coef * Bx[src_node, c], minlength=links.n_links)
+            contrib = links.form_factor * S
+            H[:, c] += np.bincount(target, weights=weight * contrib[link], minlength=n)
+        for idx in self._levels()[1:]:  # push: a node receives its share of what its ancestors gathered
+            H[idx] += self.push_weight[idx, None] * H[t.parent[idx]]
+        return H
+
+    def _levels(self):
+        t = self.tree
+        return [np.nonzero(t.level == L)[0] for L in range(t.max_level + 1)]
+
+    def uniform_state(self):
+        """(B, Bx) of the furnace probe: every leaf's exposed radiosity 1 (its area mean is its
+        exposure), pulled up the trees like a solution."""
+        t = self.tree
+        leaf = t.first_child < 0
+        B = np.zeros((t.n_nodes, 3))
+        B[leaf] = self.exposure[leaf, None]
+        Bx = np.ones((t.n_nodes, 3))
+        A = self.nodes.areas
+        for idx in self._levels()[:0:-1]:
+            par = t.parent[idx]
+            up = np.unique(par)
+            for c in range(3):
+                B[up, c] = np.bincount(par, weights=A[idx] * B[idx, c], minlength=t.n_nodes)[up] / np.where(A[up] > 0, A[up], 1.0)
+        return B, Bx
+
+    def set_closure(self, H_uniform) -> dict:
+        """Closure of every leaf from the furnace probe: ``H_uniform`` is what every node gathers
+        when every exposed surface has radiosity 1, so a leaf's sum_s F_ls is G = H / e (e its
+        exposure). By closure it is the leaf's enclosed fraction (sum_j F_ij = 1 in an enclosure,
+        less where light escapes; Cohen & Wallace 1993, ch. 2), which the links' form factors
+        miss by their errors (the far-field cluster model above all, near-contact quadrature).
+        The sweeps scale each leaf's gathered irradiance by c = 1 / G where G > 1 (no leaf
+        gathers more than all the light around it) and where the leaf is enclosed (all of its
+        ``ENCLOSURE_SAMPLES`` rays hit a patch, :meth:`Exposure.enclosure`: its true G is 1),
+        else c = 1. Returns the probe's figures for the stats."""
+        leaf = np.nonzero(self.tree.first_child < 0)[0]
+        e = self.exposure[leaf]
+        G = np.where(e > 0, H_uniform[leaf].max(axis=1) / np.where(e > 0, e, 1.0), 0.0)
+        enclosed = np.zeros(len(leaf), dtype=bool)
+        if self.enclosure_sampler is not None:
+            todo = leaf[np.isnan(self.enclosed[leaf])]
+            if todo.size:
+                self.enclosed[todo] = self.enclosure_sampler.enclosure(self.nodes.vertices[todo],
+                                                                       self.nodes.normals[todo], todo)
+            enclosed = self.enclosed[leaf] >= 1.0
+        scale = np.ones(self.tree.n_nodes)
+        fix = ((G > 1.0) | enclosed) & (G > 0)
+        scale[leaf[fix]] = 1.0 / G[fix]
+        self.closure = scale
+        A = self.nodes.areas[leaf]
+        return {"max_closure": float(G.max()) if G.size else 0.0,
+                "mean_closure": float((A * G).sum() / A.sum()) if G.size else 0.0,
+                "n_closure_capped": int((G > 1.0).sum()), "n_closure_raised": int((fix & (G < 1.0)).sum()),
+                "enclosed_area": float(A[enclosed].sum() / A.sum()) if G.size else 0.0}
+
     def sweep(self, links: Links, extra: np.ndarray | None = None):
         """One Jacobi sweep of gather + push-pull; returns the new (B, Bx) of every node.
         ``extra``: irradiance (n_nodes, 3) gathered elsewhere (cluster links)."""
         t = self.tree
         n = t.n_nodes
-        H = np.zeros((n, 3)) if extra is None else extra.copy()
-        src_link, src_node, src_coef, target, link, weight = self._gather_plan(links)
-        for c in range(3):  # colour channels
-            S = np.bincount(src_link, weights=src_coef * self.Bx[src_node, c], minlength=links.n_links)
-            contrib = links.form_factor * S
-            H[:, c] += np.bincount(target, weights=weight * contrib[link], minlength=n)
-        levels = [np.nonzero(t.level == L)[0] for L in range(t.max_level + 1)]
-        for L in range(1, len(levels)):  # push: a node receives its share of what its ancestors gathered
-            idx = levels[L]
-            H[idx] += self.push_weight[idx, None] * H[t.parent[idx]]
+        H = self.irradiance(links, extra)
         leaf = t.first_child < 0
+        closure = getattr(self, "closure", None)
+        if closure is not None and len(closure) == n:
+            H[leaf] *= closure[leaf, None]
         e = self.exposure
         E, rho = self.nodes.emission, self.nodes.reflectance
         B = np.zeros((n, 3))
@@ -281,6 +347,17 @@ class _Hierarchy:
         B[leaf] = E[leaf] + rho[leaf] * H[leaf]
         el = e[leaf, None]
         Bx[leaf] = E[leaf] + rho[leaf] * H[leaf] / np.where(el > 0, el, 1.0)
+        return self.pull(B, Bx)
+
+    def pull(self, B, Bx):
+        """Fill the inner nodes of (B, Bx) (n_nodes, 3), whose leaf rows are set, from their
+        leaves: the area mean and the exposed mean; also each node's ``spread`` (max - min of
+        its exposed leaves' Bx). Returns (B, Bx)."""
+        t = self.tree
+        n = t.n_nodes
+        levels = self._levels()
+        leaf = t.first_child < 0
+        e = self.exposure
         seen = leaf & (e > 0)  # the spread of what a source shows: its exposed leaves
         lo = np.where(seen[:, None], Bx, np.inf)
         hi = np.where(seen[:, None], Bx, -np.inf)
@@ -365,6 +442,8 @@ def solve_hierarchical(
     clustering: bool | None = None,
     exposure: bool = True,
     final_gather: bool = True,
+    closure: bool = True,
+    acceleration: str | None = "anderson",
     max_final_pairs: int | None = None,
     link_budget: int | None = None,
     memory_limit: int | None = None,
@@ -410,6 +489,16 @@ def solve_hierarchical(
         ancestors with its own form factors (:meth:`_Hierarchy.final_gather`) and sweep again
         (default True): leaf closure then holds in enclosures (the furnace is exact) and
         elements do not inherit their parent's geometry.
+    closure : bool
+        Cap every leaf's sum of form factors at 1 (closure), measured by a furnace probe each time
+        the links change (:meth:`_Hierarchy.set_closure`): a leaf whose links would gather more
+        than all the light around it (far-field cluster transfers, near-contact quadrature) has
+        its gathered irradiance scaled down in the sweeps (default True). Without it, a nearly
+        closed object of reflectance close to 1 can amplify that excess until the sweeps diverge.
+    acceleration : {"anderson", None}
+        How the sweeps converge: ``"anderson"`` (default) mixes each Jacobi sweep with the last
+        few (:mod:`hradio.solve.acceleration`; GMRES-like, tens of sweeps where plain Jacobi
+        needs thousands in bright enclosures); None gives plain Jacobi sweeps.
     max_final_pairs : int, optional
         (leaf, link) pairs the final gather may make (about 40 bytes each); default: what a
         quarter of ``memory_limit`` holds. Links with the fewest leaves below go first.
@@ -435,6 +524,8 @@ def solve_hierarchical(
     if not eps > 0:
         raise ValueError(f"eps must be > 0, got {eps!r}")
     check_stopping(rtol, max_iterations)
+    if acceleration not in ("anderson", None):
+        raise ValueError(f"acceleration must be \"anderson\" or None, got {acceleration!r}")
     oracle_fn = get_oracle(oracle)
     if link_budget is None or max_final_pairs is None:
         from .dense import available_memory
@@ -444,11 +535,11 @@ def solve_hierarchical(
             link_budget = max(1000, int(limit / BYTES_PER_LINK))
         if max_final_pairs is None:
             max_final_pairs = max(0, int(limit / 4 / BYTES_PER_FINAL_PAIR))
-    seconds = {"initial_links": 0.0, "refine": 0.0, "links": 0.0, "solve": 0.0, "final_gather": 0.0}
+    seconds = {"initial_links": 0.0, "refine": 0.0, "links": 0.0, "solve": 0.0, "final_gather": 0.0, "closure": 0.0}
     t_start = time.perf_counter()
     visibility = Visibility(scene, seed=seed)
-    sampler = Exposure(scene, visibility, seed=seed) if exposure else None
-    h = _Hierarchy(scene, sampler)
+    sampler = Exposure(scene, visibility, seed=seed) if exposure or closure else None
+    h = _Hierarchy(scene, sampler if exposure else None, sampler if closure else None)
     if min_area is None:
         min_area = MIN_AREA_FRACTION * float(h.nodes.areas.sum())
     if clustering is None:
@@ -490,16 +581,38 @@ def solve_hierarchical(
     passes = 0
     bar = tqdm(desc="hierarchical", disable=not progress, leave=False, unit="pass")
 
+    closure_stats = {"max_closure": None, "mean_closure": None, "n_closure_capped": 0, "n_closure_raised": 0,
+                     "enclosed_area": 0.0}
+
+    def cluster_gather(B, Bx):
+        return None if cl is None else cl.gather(h.nodes, B, h.tree.n_nodes, Bx=Bx, exposure=h.exposure)
+
     def solve_sweeps(tol):
         nonlocal iterations, status
+        if closure:  # the furnace probe of the current links (one gather)
+            t1 = time.perf_counter()
+            B1, Bx1 = h.uniform_state()
+            closure_stats.update(h.set_closure(h.irradiance(links, cluster_gather(B1, Bx1), Bx=Bx1)))
+            seconds["closure"] += time.perf_counter() - t1
+        leaf = h.tree.first_child < 0
+        nl = int(leaf.sum())
+        mixer = None
+        if acceleration == "anderson":  # on the leaves' (B, Bx): the inner nodes follow by the pull
+            E_leaf = h.nodes.emission[leaf]
+            mixer = Anderson(lower=np.concatenate([E_leaf, E_leaf]).ravel())
         while iterations < max_iterations:  # solver sweeps
-            B, Bx = h.sweep(links, None if cl is None else cl.gather(h.nodes, h.B, h.tree.n_nodes, Bx=h.Bx,
-                                                                      exposure=h.exposure))
-            res = relative_change(B[h.tree.first_child < 0], h.B[h.tree.first_child < 0])
-            h.B, h.Bx = B, Bx
+            B, Bx = h.sweep(links, cluster_gather(h.B, h.Bx))
+            res = relative_change(B[leaf], h.B[leaf])
             iterations += 1
             residuals.append(res)
-            if callback is not None and callback(SolverState(iterations, B, res)):
+            if mixer is None or res <= tol:
+                h.B, h.Bx = B, Bx
+            else:
+                x = np.concatenate([h.B[leaf], h.Bx[leaf]]).ravel()
+                mixed = mixer.step(x, np.concatenate([B[leaf], Bx[leaf]]).ravel()).reshape(2 * nl, 3)
+                B[leaf], Bx[leaf] = mixed[:nl], mixed[nl:]
+                h.B, h.Bx = h.pull(B, Bx)
+            if callback is not None and callback(SolverState(iterations, h.B, res)):
                 status = "stopped"
                 return False
             if res <= tol:
@@ -613,6 +726,7 @@ def solve_hierarchical(
             seconds["solve"] += time.perf_counter() - t0
     bar.close()
     seconds["refine"] -= seconds["links"]
+    seconds["solve"] -= seconds["closure"]
     seconds["total"] = time.perf_counter() - t_start
 
     hidden_all = Links.concatenate(hidden) if hidden else Links.empty()
@@ -639,6 +753,7 @@ def solve_hierarchical(
         "n_rays": visibility.rays_traced + (0 if sampler is None else sampler.rays_traced),
         "n_exposure_rays": 0 if sampler is None else sampler.rays_traced,
         "n_final_gather_pairs": n_final_pairs,
+        **closure_stats,
         "refinement_passes": passes,
         "iterations": iterations,
         "residuals": residuals,
@@ -662,10 +777,11 @@ def solve_hierarchical(
     }[status]
     sol = Solution(scene=scene, patches=h.patches, tree=tree, leaves=leaves, elements=elements, radiosity=radiosity,
                    stats=stats, status=status, message=message, method="hierarchical",
-                   exposure=None if sampler is None else h.exposure[leaves],
+                   exposure=None if not exposure else h.exposure[leaves],
                    options={"eps": eps, "min_area": min_area, "rtol": rtol, "max_iterations": max_iterations,
                             "n_rays": n_rays, "seed": seed, "oracle": oracle, "clustering": bool(clustering),
-                            "exposure": bool(exposure), "final_gather": bool(final_gather),
+                            "exposure": bool(exposure), "final_gather": bool(final_gather), "closure": bool(closure),
+                            "acceleration": acceleration,
                             "link_budget": link_budget})
     sol._links = Links.concatenate([links, hidden_all]) if hidden_all.n_links else links
     sol._cluster_links = None if cl is None else type(cl.links).concatenate([cl.links, cluster_hidden])

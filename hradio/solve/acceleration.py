@@ -1,0 +1,73 @@
+"""Anderson acceleration of the radiosity sweeps (a fixed-point iteration x = g(x)).
+
+A Jacobi sweep of B = E + rho F B converges like (rho F)^k: the error shrinks per sweep by the
+spectral radius r of rho F, close to the largest reflectance in a closed room, so a bright
+enclosure (a lamp holder of reflectance 0.999 in the modern hall) needs thousands of sweeps.
+Anderson mixing (Anderson 1965; Walker & Ni 2011, "Anderson acceleration for fixed-point
+iterations", SIAM J. Numer. Anal. 49(4), their Algorithm AA with depth m) takes the next iterate
+as the combination of the last m + 1 sweep outputs whose residuals f = g(x) - x combine to the
+smallest one:
+
+    gamma = argmin || f_k - dF gamma ||_2,     x_{k+1} = g(x_k) - dG gamma,
+
+dF and dG the differences of successive residuals and sweep outputs. For a linear map it is
+equivalent to GMRES on (I - rho F) x = E (Walker & Ni, Theorem 2.2), so it converges in far
+fewer sweeps than Jacobi; the cluster transfers make the map mildly nonlinear, which Anderson
+mixing tolerates. Safeguards: the least-squares problem is solved with a relative cut-off on
+small singular values; an iterate is clipped to ``lower`` (B >= E: irradiance is never
+negative); the history restarts when the residual grows ``RESTART_GROWTH`` times over the
+smallest one seen.
+
+Everything is whole-array numpy: the sweep vector (leaves x channels) and an (n, m) history.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Mixing depth m (previous sweeps combined).
+DEPTH = 6
+#: Restart the history when the residual norm exceeds this many times the smallest one seen.
+RESTART_GROWTH = 10.0
+#: Relative cut-off of singular values in the least-squares problem.
+RCOND = 1e-10
+
+
+class Anderson:
+    """Anderson mixer for x = g(x) on flat float64 vectors; :meth:`step` returns x_{k+1}."""
+
+    def __init__(self, *, depth: int = DEPTH, lower: np.ndarray | None = None):
+        if depth < 1:
+            raise ValueError(f"Anderson depth must be >= 1, got {depth!r}")
+        self.depth = int(depth)
+        self.lower = lower
+        self.restarts = 0
+        self._reset()
+
+    def _reset(self):
+        self._f = []  # residuals f_j = g(x_j) - x_j, last depth + 1
+        self._g = []  # outputs g(x_j)
+        self._best = np.inf
+
+    def step(self, x: np.ndarray, gx: np.ndarray) -> np.ndarray:
+        f = gx - x
+        norm = float(np.linalg.norm(f))
+        if norm > RESTART_GROWTH * self._best:
+            self.restarts += 1
+            self._reset()
+        self._best = min(self._best, norm)
+        self._f.append(f)
+        self._g.append(gx)
+        if len(self._f) > self.depth + 1:
+            self._f.pop(0)
+            self._g.pop(0)
+        if len(self._f) < 2:
+            out = gx.copy()
+        else:
+            dF = np.stack([b - a for a, b in zip(self._f[:-1], self._f[1:])], axis=1)
+            dG = np.stack([b - a for a, b in zip(self._g[:-1], self._g[1:])], axis=1)
+            gamma = np.linalg.lstsq(dF, f, rcond=RCOND)[0]
+            out = gx - dG @ gamma
+        if self.lower is not None:
+            np.maximum(out, self.lower, out=out)
+        return out

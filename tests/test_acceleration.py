@@ -1,0 +1,60 @@
+"""Anderson acceleration of the sweeps (hradio.solve.acceleration): converges where Jacobi
+crawls, to the same fixed point."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import hradio
+from hradio.solve.acceleration import Anderson
+
+from builders import array_scene, box_quads, quad_triangles
+
+
+def test_anderson_solves_a_slow_linear_fixed_point():
+    """x = M x + b with M nonnegative, row sums 0.995 (a bright enclosure: Jacobi's error shrinks
+    by at most 0.995 a sweep, 2,760 sweeps for 1e-6). Anderson mixing reaches the exact solution
+    (numpy.linalg.solve) to 1e-8 in under 50 sweeps (measured 8)."""
+    rng = np.random.default_rng(1)
+    n = 300
+    M = rng.random((n, n))
+    M *= 0.995 / M.sum(axis=1, keepdims=True)
+    b = rng.random(n)
+    exact = np.linalg.solve(np.eye(n) - M, b)
+    mixer = Anderson(lower=np.zeros(n))
+    x = b.copy()
+    for k in range(1, 201):
+        gx = M @ x + b
+        if np.abs(gx - x).max() <= 1e-10 * np.abs(gx).max():
+            break
+        x = mixer.step(x, gx)
+    assert k < 50, k
+    np.testing.assert_allclose(x, exact, rtol=1e-8)
+    # plain Jacobi after as many sweeps is still far off
+    y = b.copy()
+    for _ in range(k):
+        y = M @ y + b
+    assert np.abs(y - exact).max() / exact.max() > 0.1
+
+
+def test_bright_furnace_converges_with_anderson_only():
+    """Closed 1 x 1 x 1 box, every face E = 1 and rho = 0.99: B = E / (1 - rho) = 100 exactly.
+    Jacobi sweeps shrink the error by 0.99 a sweep (1,375 sweeps to rtol 1e-6), so 300 sweeps
+    stop at "max_iterations"; with Anderson mixing the solve converges in under 100 (measured 9,
+    over its 13 refinement passes)
+    and every element is within 1e-4 of 100 (measured 7e-5; closure makes the closed box exact)."""
+    tris = [t for q in box_quads((1.0, 1.0, 1.0)).values() for t in quad_triangles(q)]
+    scene = array_scene(tris, 0.99, 1.0)
+    kw = dict(method="hierarchical", eps=1e-3, max_iterations=300, clustering=False)
+    slow = hradio.solve(scene, acceleration=None, **kw)
+    fast = hradio.solve(scene, **kw)
+    assert slow.status == "max_iterations"
+    assert fast.status == "converged" and fast.stats["iterations"] < 100, fast.message
+    np.testing.assert_allclose(fast.radiosity, 100.0, rtol=1e-4)
+
+
+def test_acceleration_option_is_checked():
+    tris = [t for q in box_quads((1.0, 1.0, 1.0)).values() for t in quad_triangles(q)]
+    with pytest.raises(ValueError, match="acceleration"):
+        hradio.solve(array_scene(tris, 0.5, 1.0), method="hierarchical", acceleration="chebyshev")
