@@ -77,15 +77,15 @@ def test_cluster_transfers_create_no_energy():
     np.testing.assert_allclose(mean_B, 2.0, rtol=5e-2)
 
 
-def test_closure_makes_the_clustered_furnace_exact():
+def test_closure_brings_the_clustered_furnace_closer():
     """Closure (hradio.solve.hierarchical, closure=True): every leaf of the closed furnace filled
-    with objects is enclosed, so its links are scaled to gather exactly what a uniform
-    environment sends, sum_s F_ls = 1, and B = E / (1 - rho) = 2 is then a fixed point of the
-    sweeps whatever the errors of the far-field cluster model. Measured at eps 1e-3, left out
-    the cube faces flush with the walls (coplanar contact, nothing to gather: B = 1): median
-    element error 5e-7 with closure, 1.2% without; area mean 0.7% with (the elements beside the
-    contact faces), 2.2% without. Limits: median 1e-5 with, and a mean at most half the one
-    without."""
+    with objects is enclosed, so its cluster links are scaled to gather what its element links
+    leave of a uniform environment, sum_s F_ls = 1: the far-field cluster model's errors no
+    longer reach the radiosity (B = E / (1 - rho) = 2 exactly); what remains is the element
+    links' own closure error (8 shadow rays a link), which closure leaves alone. Measured at
+    eps 1e-3, left out the cube faces flush with the walls (coplanar contact, nothing to
+    gather: B = 1): median element error 0.62% with closure, 1.21% without; area mean 1.76%
+    and 2.26%. Limits: 0.6 and 0.9 times the figure without."""
     scene = _furnace_with_objects()
     errors = {}
     for closure in (False, True):
@@ -96,9 +96,9 @@ def test_closure_makes_the_clustered_furnace_exact():
         assert free.mean() > 0.9
         errors[closure] = (float(np.median(e[free])), float((e * A)[free].sum() / A[free].sum()))
     assert sol.stats["n_closure_raised"] > 0 and sol.stats["n_closure_capped"] > 0
-    assert sol.stats["max_closure"] > 1.0  # some leaves' links over-delivered before the cap
-    assert errors[True][0] < 1e-5 and errors[False][0] > 1e-3, errors
-    assert errors[True][1] < 0.5 * errors[False][1], errors
+    assert sol.stats["enclosed_area"] > 0.95
+    assert errors[True][0] < 0.6 * errors[False][0], errors
+    assert errors[True][1] < 0.9 * errors[False][1], errors
 
 
 def test_link_budget_gives_a_coarser_complete_solution():
@@ -166,7 +166,7 @@ def test_negligible_near_field_loses_at_most_its_bound(monkeypatch):
     clustering = __import__("importlib").import_module("hradio.solve.clustering")
     scene = _box_with_a_fine_cube()
     kw = dict(eps=1e-3, clustering=True, min_area=1e-3, final_gather=False)
-    monkeypatch.setattr(clustering, "NEGLIGIBLE_SHARE", 1.0)  # off by default (see its comment)
+    monkeypatch.setattr(clustering, "NEGLIGIBLE_SHARE", 1.0)  # the default
     with_drop = hradio.solve(scene, **kw)
     monkeypatch.setattr(clustering, "NEGLIGIBLE_SHARE", 0.0)
     without = hradio.solve(scene, **kw)
@@ -192,9 +192,8 @@ def test_clustered_transfer_keeps_the_energy_of_a_closed_room(tmp_path):
     links (point approximation at the centres' distance; exact cosines for ends of up to 64
     patches, the flat + isotropic source and second-order receiver above), and the near field of
     the finest clusters may be dropped as negligible (test above): the
-    error falls as eps refines them. Measured with the closure scaling (the default): 0.976 at
-    eps 1e-3 and 1.008 at 1e-4 (closure fixes each leaf's sum of form factors, not each source's,
-    so it can overshoot slightly); without it 0.940 and 0.982. Limits 3% at 1e-4 and a smaller
+    error falls as eps refines them. Measured with the closure scaling of the cluster links (the
+    default): 0.976 at eps 1e-3 and 0.994 at 1e-4; without it 0.940 and 0.982. Limits 3% at 1e-4 and a smaller
     error than at 1e-3. (The earlier isotropic source with a first-order receiver fit, a strict
     bound, lost 25% at 1e-3.)"""
     scene = _generated_room(tmp_path)

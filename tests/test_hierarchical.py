@@ -55,20 +55,17 @@ def test_cube_refined_face_averages():
 
 def test_furnace_error_falls_with_eps():
     """Furnace box (B = E / (1 - rho) = 2 exactly). BF refinement bounds each link's power error,
-    not each element's, so adaptive solutions are not exact; without the closure scaling their
-    area-weighted error must be small (< 5%) and fall as eps falls (measured with the final
-    gather: 5.1e-6 and 6.6e-7 at 1e-4 and 5e-6). With closure (the default) every leaf of the
-    closed box gathers exactly sum_s F_ls = 1 and the furnace is exact to the sweeps' tolerance
-    (measured 4.0e-8 at both; limit 1e-6)."""
+    not each element's, so adaptive solutions are not exact; their area-weighted error must be
+    small (< 5%) and fall as eps falls (measured with the final gather: 5.1e-6 and 6.6e-7 at
+    1e-4 and 5e-6; 12 patches: no clustering, so the closure scaling of cluster links does not
+    apply)."""
     scene = hradio.load_scene(SCENES / "furnace-box.xml")
-    errors = {}
-    for closure in (False, True):
-        for eps in (1e-4, 5e-6):
-            h = hradio.solve(scene, method="hierarchical", eps=eps, rtol=1e-9, closure=closure)
-            e = np.abs(h.radiosity / 2.0 - 1.0).max(axis=1)
-            errors[closure, eps] = float((e * h.element_areas).sum() / h.element_areas.sum())
-    assert errors[False, 1e-4] < 0.05 and errors[False, 5e-6] < errors[False, 1e-4], errors
-    assert errors[True, 1e-4] < 1e-6 and errors[True, 5e-6] < 1e-6, errors
+    errors = []
+    for eps in (1e-4, 5e-6):
+        h = hradio.solve(scene, method="hierarchical", eps=eps, rtol=1e-9)
+        e = np.abs(h.radiosity / 2.0 - 1.0).max(axis=1)
+        errors.append(float((e * h.element_areas).sum() / h.element_areas.sum()))
+    assert errors[0] < 0.05 and errors[1] < errors[0], errors
 
 
 def test_energy_balance_closed_box():

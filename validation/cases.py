@@ -230,7 +230,9 @@ CASES = {case.name: case for case in (
              element_samples=4096, quick=False),
     _cornell("cornell-box-quick", resolution=(64, 64), spp=512, max_edge=70.0,
              element_samples=1024, quick=True),
-    _modern_hall("modern-hall", resolution=(320, 180), spp=1024, eps=1e-3, quick=False),
+    # eps 1e-5: the lamp holders' near field needs it (CIEDE2000 1.68, converged, 5.4M links,
+    # 286 s solve, measured 16 December 2026; 2.75 at 1e-3, budget-bound before the closure)
+    _modern_hall("modern-hall", resolution=(320, 180), spp=1024, eps=1e-5, quick=False),
     _modern_hall("modern-hall-quick", resolution=(96, 54), spp=256, eps=1e-2, quick=True),
 )}
 

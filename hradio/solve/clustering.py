@@ -36,7 +36,13 @@ bound, and its error falls as eps opens the links: measured in closed generated 
 absorbed, exact absorbed/emitted = 1), 0.94 at eps 1e-3 and 0.98 at 1e-4 (1009 triangles), 0.90
 at 1e-2 and 0.97 at 1e-3 (15997 triangles); without clustering 1.000. The earlier isotropic
 source with a first-order receiver fit was a strict bound but lost 25% of the light (0.75 at eps
-1e-3, 1009 triangles).
+1e-3, 1009 triangles). On top of it the solver applies *closure* per leaf
+(:meth:`hradio.solve.hierarchical._Hierarchy.set_closure`): a leaf's cluster irradiance is scaled
+so that, in a uniform environment, it gathers no more than all the light around it, and exactly
+that where it is enclosed (measured, generated rooms against Mitsuba path-traced images at eps
+1e-3: CIEDE2000 2.08 instead of 2.97 with 1009 triangles, 2.64 instead of 2.59 with 15997, relMSE
+0.017 / 0.023 and 0.022 / 0.024; absorbed/emitted 0.976 and 0.928, since closure fixes each
+receiver's sum of form factors, not each source's).
 
 A link the refinement could not open because the link budget ran out is evaluated with the
 distance floored at r_R + r_S (a self-link at 2 r), which keeps it finite and bounded.
@@ -73,12 +79,11 @@ from ..segments import segment_arange
 ADMISSIBILITY = 1.5
 #: A non-admissible link is not opened when the power its receiver could take from its source
 #: (times the receiver's reflectance) is below this fraction of eps times the scene's power ...
-#: OFF by default (0): with it on (1.0) the modern hall no longer stops at the link budget and
-#: refines far enough for its sweeps to diverge at eps 1e-5 and at the default eps (relative
-#: change 4e-2 after 1000 sweeps, a white image; measured 16 December 2026), most likely the
-#: cluster transfer's small energy excess fed back in its lamp holders of reflectance 0.999.
-#: Until cluster transfers are made conservative per source, set it to 1.0 only to experiment.
-NEGLIGIBLE_SHARE = 0.0
+#: (0 turns the rule off). It was off until 16 December 2026: with it the modern hall no longer
+#: stopped at the link budget and its sweeps diverged in its lamp holders (reflectance 0.999);
+#: the closure of the cluster links (:meth:`hradio.solve.hierarchical._Hierarchy.set_closure`)
+#: and Anderson-accelerated sweeps made it converge (eps 1e-5: 57 sweeps, CIEDE2000 1.68).
+NEGLIGIBLE_SHARE = 1.0
 #: ... and both its ends are at most this many times the solve's minimum element area (10 was
 #: tried on the hall: more of its lamp holders' near field dropped, 3.87M links instead of 5.03M
 #: at eps 1e-4, but CIEDE2000 2.35 instead of 2.23: the holders' inner bounces carry the light
@@ -480,7 +485,7 @@ class Clustering:
         # a non-admissible link between small ends whose receiver cannot take more than a
         # negligible power from its source (rho_R min(P_S, A_R Bmax_S) bounds it) is left
         # unopened and carries nothing: it waits with the hidden links and is tested again with
-        # the next radiosity (off by default, see NEGLIGIBLE_SHARE)
+        # the next radiosity (NEGLIGIBLE_SHARE = 0 turns it off)
         negligible = ~admissible & (NEGLIGIBLE_SHARE > 0)
         if negligible.any():
             A_R = self._area(L.receiver, nodes)

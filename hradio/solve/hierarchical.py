@@ -60,6 +60,9 @@ LINK_NEAR_RTOL = 1e-3
 CLUSTER_MIN_PATCHES = 512
 #: Stopping tolerance of the sweeps between refinement rounds (the last round meets ``rtol``).
 INTERMEDIATE_RTOL = 1e-3
+#: Closure (``set_closure``): a leaf's element links may gather at most MAX_GAIN / rho of a
+#: uniform environment, so that no leaf amplifies light by itself (rho G < 1).
+MAX_GAIN = 0.999
 #: Default refinement threshold: a link is refined when it may misplace more than this fraction
 #: of the scene's total emitted power. 1.7e-5: the Cornell box's image at the command line's
 #: defaults is then no worse than the dense solver's (CIEDE2000 0.948 against 0.952, 3.2-4.0 s
@@ -263,20 +266,24 @@ class _Hierarchy:
         self._plan = (src_link, src_node, src_coef, target, link, weight)
         return self._plan
 
-    def irradiance(self, links: Links, extra: np.ndarray | None = None, Bx: np.ndarray | None = None):
+    def irradiance(self, links: Links, Bx: np.ndarray | None = None):
         """Gather + push: the irradiance H (n_nodes, 3) [W/m^2, area mean] every node receives
-        over ``links`` from the exposed radiosity ``Bx`` (default the current one), plus what
-        its ancestors received. ``extra``: irradiance gathered elsewhere (cluster links)."""
-        t = self.tree
-        n = t.n_nodes
+        over the element ``links`` from the exposed radiosity ``Bx`` (default the current one),
+        plus what its ancestors received."""
+        n = self.tree.n_nodes
         Bx = self.Bx if Bx is None else Bx
-        H = np.zeros((n, 3)) if extra is None else extra.copy()
+        H = np.zeros((n, 3))
         src_link, src_node, src_coef, target, link, weight = self._gather_plan(links)
         for c in range(3):  # colour channels
             S = np.bincount(src_link, weights=src_coef * Bx[src_node, c], minlength=links.n_links)
             contrib = links.form_factor * S
             H[:, c] += np.bincount(target, weights=weight * contrib[link], minlength=n)
-        for idx in self._levels()[1:]:  # push: a node receives its share of what its ancestors gathered
+        return self.push(H)
+
+    def push(self, H):
+        """Push in place: every node adds its share of what its ancestors gathered; returns H."""
+        t = self.tree
+        for idx in self._levels()[1:]:
             H[idx] += self.push_weight[idx, None] * H[t.parent[idx]]
         return H
 
@@ -300,46 +307,63 @@ class _Hierarchy:
                 B[up, c] = np.bincount(par, weights=A[idx] * B[idx, c], minlength=t.n_nodes)[up] / np.where(A[up] > 0, A[up], 1.0)
         return B, Bx
 
-    def set_closure(self, H_uniform) -> dict:
-        """Closure of every leaf from the furnace probe: ``H_uniform`` is what every node gathers
-        when every exposed surface has radiosity 1, so a leaf's sum_s F_ls is G = H / e (e its
-        exposure). By closure it is the leaf's enclosed fraction (sum_j F_ij = 1 in an enclosure,
-        less where light escapes; Cohen & Wallace 1993, ch. 2), which the links' form factors
-        miss by their errors (the far-field cluster model above all, near-contact quadrature).
-        The sweeps scale each leaf's gathered irradiance by c = 1 / G where G > 1 (no leaf
-        gathers more than all the light around it) and where the leaf is enclosed (all of its
-        ``ENCLOSURE_SAMPLES`` rays hit a patch, :meth:`Exposure.enclosure`: its true G is 1),
-        else c = 1. Returns the probe's figures for the stats."""
+    def set_closure(self, H_element, H_cluster=None) -> dict:
+        """Closure of every leaf from the furnace probe: ``H_element`` and ``H_cluster`` (None
+        without clustering) are what every node gathers over the element and the cluster links
+        when every exposed surface has radiosity 1, so a leaf's sum_s F_ls is G = G_e + G_c,
+        G = H / e (e its exposure). By closure G is the leaf's enclosed fraction (sum_j F_ij = 1
+        in an enclosure, less where light escapes; Cohen & Wallace 1993, ch. 2). Element links
+        are reciprocal (A_r F_rs = A_s F_sr to their quadrature), which keeps energy, so they
+        are left as they are; the cluster links' far-field model is not, and its errors are what
+        closure corrects: the sweeps scale a leaf's cluster irradiance by c_c = (T - G_e) / G_c,
+        T = 1 where the leaf is enclosed (all of its ``ENCLOSURE_SAMPLES`` rays hit a patch,
+        :meth:`Exposure.enclosure`) and T = min(G, 1) elsewhere (no leaf gathers more than all
+        the light around it), c_c >= 0. Where the element links alone gather more than
+        ``MAX_GAIN / rho`` (a leaf that would amplify light by itself) they are scaled down to
+        it. Returns the probe's figures for the stats."""
         leaf = np.nonzero(self.tree.first_child < 0)[0]
         e = self.exposure[leaf]
-        G = np.where(e > 0, H_uniform[leaf].max(axis=1) / np.where(e > 0, e, 1.0), 0.0)
+        inv_e = np.where(e > 0, 1.0 / np.where(e > 0, e, 1.0), 0.0)
+        Ge = H_element[leaf].max(axis=1) * inv_e
+        Gc = np.zeros_like(Ge) if H_cluster is None else H_cluster[leaf].max(axis=1) * inv_e
+        G = Ge + Gc
         enclosed = np.zeros(len(leaf), dtype=bool)
-        if self.enclosure_sampler is not None:
+        if self.enclosure_sampler is not None and H_cluster is not None:
             todo = leaf[np.isnan(self.enclosed[leaf])]
             if todo.size:
                 self.enclosed[todo] = self.enclosure_sampler.enclosure(self.nodes.vertices[todo],
                                                                        self.nodes.normals[todo], todo)
             enclosed = self.enclosed[leaf] >= 1.0
-        scale = np.ones(self.tree.n_nodes)
-        fix = ((G > 1.0) | enclosed) & (G > 0)
-        scale[leaf[fix]] = 1.0 / G[fix]
-        self.closure = scale
+        target = np.where(enclosed, 1.0, np.minimum(G, 1.0))
+        ce = np.ones(len(leaf))
+        cc = np.where(Gc > 0, np.maximum(target - Ge, 0.0) / np.where(Gc > 0, Gc, 1.0), 1.0)
+        rho = self.nodes.reflectance[leaf].max(axis=1)
+        limit = MAX_GAIN / np.maximum(rho, 1e-300)
+        over = Ge > limit
+        ce[over] = limit[over] / Ge[over]
+        self.closure = np.ones((2, self.tree.n_nodes))
+        self.closure[0, leaf], self.closure[1, leaf] = ce, cc
         A = self.nodes.areas[leaf]
         return {"max_closure": float(G.max()) if G.size else 0.0,
                 "mean_closure": float((A * G).sum() / A.sum()) if G.size else 0.0,
-                "n_closure_capped": int((G > 1.0).sum()), "n_closure_raised": int((fix & (G < 1.0)).sum()),
-                "enclosed_area": float(A[enclosed].sum() / A.sum()) if G.size else 0.0}
+                "n_closure_capped": int((G > 1.0).sum()), "n_closure_raised": int(((cc > 1.0) & (Gc > 0)).sum()),
+                "n_gain_capped": int(over.sum()), "enclosed_area": float(A[enclosed].sum() / A.sum()) if G.size else 0.0}
 
     def sweep(self, links: Links, extra: np.ndarray | None = None):
         """One Jacobi sweep of gather + push-pull; returns the new (B, Bx) of every node.
         ``extra``: irradiance (n_nodes, 3) gathered elsewhere (cluster links)."""
         t = self.tree
         n = t.n_nodes
-        H = self.irradiance(links, extra)
+        H = self.irradiance(links)
         leaf = t.first_child < 0
         closure = getattr(self, "closure", None)
-        if closure is not None and len(closure) == n:
-            H[leaf] *= closure[leaf, None]
+        if closure is not None and closure.shape[1] != n:
+            closure = None
+        if closure is not None:
+            H[leaf] *= closure[0, leaf, None]
+        if extra is not None:
+            Hc = self.push(extra.copy())
+            H[leaf] += Hc[leaf] * (1.0 if closure is None else closure[1, leaf, None])
         e = self.exposure
         E, rho = self.nodes.emission, self.nodes.reflectance
         B = np.zeros((n, 3))
@@ -582,7 +606,7 @@ def solve_hierarchical(
     bar = tqdm(desc="hierarchical", disable=not progress, leave=False, unit="pass")
 
     closure_stats = {"max_closure": None, "mean_closure": None, "n_closure_capped": 0, "n_closure_raised": 0,
-                     "enclosed_area": 0.0}
+                     "n_gain_capped": 0, "enclosed_area": 0.0}
 
     def cluster_gather(B, Bx):
         return None if cl is None else cl.gather(h.nodes, B, h.tree.n_nodes, Bx=Bx, exposure=h.exposure)
@@ -592,7 +616,8 @@ def solve_hierarchical(
         if closure:  # the furnace probe of the current links (one gather)
             t1 = time.perf_counter()
             B1, Bx1 = h.uniform_state()
-            closure_stats.update(h.set_closure(h.irradiance(links, cluster_gather(B1, Bx1), Bx=Bx1)))
+            Hc = cluster_gather(B1, Bx1)
+            closure_stats.update(h.set_closure(h.irradiance(links, Bx=Bx1), None if Hc is None else h.push(Hc)))
             seconds["closure"] += time.perf_counter() - t1
         leaf = h.tree.first_child < 0
         nl = int(leaf.sum())
