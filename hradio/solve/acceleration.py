@@ -15,8 +15,10 @@ equivalent to GMRES on (I - rho F) x = E (Walker & Ni, Theorem 2.2), so it conve
 fewer sweeps than Jacobi; the cluster transfers make the map mildly nonlinear, which Anderson
 mixing tolerates. Safeguards: the least-squares problem is solved with a relative cut-off on
 small singular values; an iterate is clipped to ``lower`` (B >= E: irradiance is never
-negative); the history restarts when the residual grows ``RESTART_GROWTH`` times over the
-smallest one seen.
+negative); when a residual grows more than ``RESTART_GROWTH`` times over the one before, the
+mixed step is thrown away (plain step g(x) instead) and the history restarts; after
+``MAX_RESTARTS`` restarts in a row the mixer gives plain sweeps only (Jacobi, which converges
+wherever the map is a contraction).
 
 Everything is whole-array numpy: the sweep vector (leaves x channels) and an (n, m) history.
 """
@@ -27,8 +29,10 @@ import numpy as np
 
 #: Mixing depth m (previous sweeps combined).
 DEPTH = 6
-#: Restart the history when the residual norm exceeds this many times the smallest one seen.
-RESTART_GROWTH = 10.0
+#: Restart the history when the residual norm exceeds this many times the one before.
+RESTART_GROWTH = 2.0
+#: Restarts in a row after which only plain sweeps are taken.
+MAX_RESTARTS = 3
 #: Relative cut-off of singular values in the least-squares problem.
 RCOND = 1e-10
 
@@ -42,20 +46,35 @@ class Anderson:
         self.depth = int(depth)
         self.lower = lower
         self.restarts = 0
+        self._in_a_row = 0
+        self.plain = False  # True once mixing has been given up
+        self._prev = np.inf
         self._reset()
 
     def _reset(self):
         self._f = []  # residuals f_j = g(x_j) - x_j, last depth + 1
         self._g = []  # outputs g(x_j)
-        self._best = np.inf
 
     def step(self, x: np.ndarray, gx: np.ndarray) -> np.ndarray:
         f = gx - x
         norm = float(np.linalg.norm(f))
-        if norm > RESTART_GROWTH * self._best:
+        grew = not norm <= RESTART_GROWTH * self._prev  # also true for a non-finite residual
+        self._prev = norm
+        if grew and self._f:
             self.restarts += 1
+            self._in_a_row += 1
+            self.plain |= self._in_a_row >= MAX_RESTARTS
             self._reset()
-        self._best = min(self._best, norm)
+            out = gx.copy()
+        elif self.plain:
+            out = gx.copy()
+        else:
+            self._in_a_row = 0 if len(self._f) >= 2 else self._in_a_row
+            out = None
+        if out is not None:
+            if self.lower is not None:
+                np.maximum(out, self.lower, out=out)
+            return out
         self._f.append(f)
         self._g.append(gx)
         if len(self._f) > self.depth + 1:

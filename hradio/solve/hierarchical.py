@@ -63,6 +63,8 @@ INTERMEDIATE_RTOL = 1e-3
 #: Closure (``set_closure``): a leaf's element links may gather at most MAX_GAIN / rho of a
 #: uniform environment, so that no leaf amplifies light by itself (rho G < 1).
 MAX_GAIN = 0.999
+#: Closure: a leaf's cluster irradiance is raised at most this many times.
+MAX_RAISE = 2.0
 #: Default refinement threshold: a link is refined when it may misplace more than this fraction
 #: of the scene's total emitted power. 1.7e-5: the Cornell box's image at the command line's
 #: defaults is then no worse than the dense solver's (CIEDE2000 0.948 against 0.952, 3.2-4.0 s
@@ -318,7 +320,7 @@ class _Hierarchy:
         closure corrects: the sweeps scale a leaf's cluster irradiance by c_c = (T - G_e) / G_c,
         T = 1 where the leaf is enclosed (all of its ``ENCLOSURE_SAMPLES`` rays hit a patch,
         :meth:`Exposure.enclosure`) and T = min(G, 1) elsewhere (no leaf gathers more than all
-        the light around it), c_c >= 0. Where the element links alone gather more than
+        the light around it), 0 <= c_c <= MAX_RAISE. Where the element links alone gather more than
         ``MAX_GAIN / rho`` (a leaf that would amplify light by itself) they are scaled down to
         it. Returns the probe's figures for the stats."""
         leaf = np.nonzero(self.tree.first_child < 0)[0]
@@ -337,6 +339,11 @@ class _Hierarchy:
         target = np.where(enclosed, 1.0, np.minimum(G, 1.0))
         ce = np.ones(len(leaf))
         cc = np.where(Gc > 0, np.maximum(target - Ge, 0.0) / np.where(Gc > 0, Gc, 1.0), 1.0)
+        # raise at most MAX_RAISE-fold: a leaf whose cluster links gather almost nothing of a
+        # uniform environment (a second-order receiver's expansion cancelling, grazing links)
+        # may still take much from a bright one, and an unbounded factor made the staircase's
+        # sweeps diverge (measured)
+        cc = np.minimum(cc, MAX_RAISE)
         rho = self.nodes.reflectance[leaf].max(axis=1)
         limit = MAX_GAIN / np.maximum(rho, 1e-300)
         over = Ge > limit
