@@ -424,12 +424,13 @@ def _initial_links(h: _Hierarchy, visibility, n_rays, scale):
     return links.select(links.unoccluded > 0)
 
 
-#: Links per patch measured at eps = 1e-3 (modern hall, 57k patches: 10.7M links), used by
-#: :func:`estimate`; the count grows roughly as eps^-LINKS_EPS_EXPONENT (Cornell box, 3e-4 ..
-#: 5e-6). (With the experimental negligible near field on, the hall needs 24 per patch at 1e-3
-#: and grows as eps^-0.23.)
-LINKS_PER_PATCH_AT_1E3 = 190.0
-LINKS_EPS_EXPONENT = 0.4
+#: Links per patch at eps = 1e-3 and their growth eps^-LINKS_EPS_EXPONENT, used by
+#: :func:`estimate`, fitted to the modern hall with clustering, the negligible near field and
+#: closure (57,192 patches: 5.35M links at eps 1.7e-5, 5.39M at 1e-5, measured 16 December 2026;
+#: the lamp holders' near field is most of them, so eps changes little). Earlier fits: 190 per
+#: patch and eps^-0.4 (the hall without the negligible near field, budget-bound; the Cornell box).
+LINKS_PER_PATCH_AT_1E3 = 83.0
+LINKS_EPS_EXPONENT = 0.03
 #: Bytes per link during refinement (arrays plus the evaluation temporaries), measured.
 BYTES_PER_LINK = 700.0
 #: A hidden link (all its shadow rays blocked; see ``hidden`` in :func:`solve_hierarchical`) is
