@@ -60,33 +60,29 @@ class Anderson:
         norm = float(np.linalg.norm(f))
         grew = not norm <= RESTART_GROWTH * self._prev  # also true for a non-finite residual
         self._prev = norm
-        if grew and self._f:
+        if grew and self._f:  # the last mixed step went wrong: restart from the plain step
             self.restarts += 1
             self._in_a_row += 1
             self.plain |= self._in_a_row >= MAX_RESTARTS
             self._reset()
-            out = gx.copy()
-        elif self.plain:
-            out = gx.copy()
-        else:
-            self._in_a_row = 0 if len(self._f) >= 2 else self._in_a_row
-            out = None
-        if out is not None:
-            if self.lower is not None:
-                np.maximum(out, self.lower, out=out)
-            return out
+            return self._clip(gx.copy())
+        if not grew and len(self._f) >= 2:  # a mixed step that worked
+            self._in_a_row = 0
+        if self.plain:
+            return self._clip(gx.copy())
         self._f.append(f)
         self._g.append(gx)
         if len(self._f) > self.depth + 1:
             self._f.pop(0)
             self._g.pop(0)
         if len(self._f) < 2:
-            out = gx.copy()
-        else:
-            dF = np.stack([b - a for a, b in zip(self._f[:-1], self._f[1:])], axis=1)
-            dG = np.stack([b - a for a, b in zip(self._g[:-1], self._g[1:])], axis=1)
-            gamma = np.linalg.lstsq(dF, f, rcond=RCOND)[0]
-            out = gx - dG @ gamma
+            return self._clip(gx.copy())
+        dF = np.stack([b - a for a, b in zip(self._f[:-1], self._f[1:])], axis=1)
+        dG = np.stack([b - a for a, b in zip(self._g[:-1], self._g[1:])], axis=1)
+        gamma = np.linalg.lstsq(dF, f, rcond=RCOND)[0]
+        return self._clip(gx - dG @ gamma)
+
+    def _clip(self, out):
         if self.lower is not None:
             np.maximum(out, self.lower, out=out)
         return out

@@ -23,6 +23,12 @@ until the links no longer change and the sweeps have converged (stopping test of
 :mod:`hradio.solve.state`). Initial links join every pair of patches that face each other, or,
 with clustering (:mod:`hradio.solve.clustering`), the root cluster to itself.
 
+   Two things keep the sweeps right and fast: *closure* (``closure=True``,
+   :meth:`_Hierarchy.set_closure`) scales each leaf's cluster irradiance so that its sum of form
+   factors, measured by a furnace probe whenever the links change, is 1 where the leaf is
+   enclosed and never above 1 elsewhere; *Anderson mixing* (:mod:`hradio.solve.acceleration`)
+   combines each Jacobi sweep with the last few, so bright enclosures converge in tens of sweeps.
+
 3. **final gather**: the converged links are flattened onto the leaves below their receivers,
    each leaf with its own form factor to the link's source (the link keeps its visibility), and
    the sweeps run again. An element that gathers over links at several levels then keeps
@@ -300,14 +306,9 @@ class _Hierarchy:
         leaf = t.first_child < 0
         B = np.zeros((t.n_nodes, 3))
         B[leaf] = self.exposure[leaf, None]
-        Bx = np.ones((t.n_nodes, 3))
-        A = self.nodes.areas
-        for idx in self._levels()[:0:-1]:
-            par = t.parent[idx]
-            up = np.unique(par)
-            for c in range(3):
-                B[up, c] = np.bincount(par, weights=A[idx] * B[idx, c], minlength=t.n_nodes)[up] / np.where(A[up] > 0, A[up], 1.0)
-        return B, Bx
+        Bx = np.zeros((t.n_nodes, 3))
+        Bx[leaf] = 1.0
+        return self.pull(B, Bx, spread=False)
 
     def set_closure(self, H_element, H_cluster=None) -> dict:
         """Closure of every leaf from the furnace probe: ``H_element`` and ``H_cluster`` (None
@@ -380,10 +381,10 @@ class _Hierarchy:
         Bx[leaf] = E[leaf] + rho[leaf] * H[leaf] / np.where(el > 0, el, 1.0)
         return self.pull(B, Bx)
 
-    def pull(self, B, Bx):
+    def pull(self, B, Bx, *, spread=True):
         """Fill the inner nodes of (B, Bx) (n_nodes, 3), whose leaf rows are set, from their
-        leaves: the area mean and the exposed mean; also each node's ``spread`` (max - min of
-        its exposed leaves' Bx). Returns (B, Bx)."""
+        leaves: the area mean and the exposed mean; with ``spread`` also set each node's
+        ``spread`` (max - min of its exposed leaves' Bx). Returns (B, Bx)."""
         t = self.tree
         n = t.n_nodes
         levels = self._levels()
@@ -405,7 +406,8 @@ class _Hierarchy:
                 Bx[up, c] = np.where(W[up] > 0, sx / np.where(W[up] > 0, W[up], 1.0), B[up, c])
             np.minimum.at(lo, par, lo[idx])
             np.maximum.at(hi, par, hi[idx])
-        self.spread = np.where(np.isfinite(hi - lo), hi - lo, 0.0)
+        if spread:
+            self.spread = np.where(np.isfinite(hi - lo), hi - lo, 0.0)
         return B, Bx
 
 
@@ -522,11 +524,12 @@ def solve_hierarchical(
         (default True): leaf closure then holds in enclosures (the furnace is exact) and
         elements do not inherit their parent's geometry.
     closure : bool
-        Cap every leaf's sum of form factors at 1 (closure), measured by a furnace probe each time
-        the links change (:meth:`_Hierarchy.set_closure`): a leaf whose links would gather more
-        than all the light around it (far-field cluster transfers, near-contact quadrature) has
-        its gathered irradiance scaled down in the sweeps (default True). Without it, a nearly
-        closed object of reflectance close to 1 can amplify that excess until the sweeps diverge.
+        Scale each leaf's cluster irradiance so that its sum of form factors, measured by a
+        furnace probe each time the links change, is 1 where the leaf is enclosed and at most 1
+        elsewhere, and cap element links where a leaf would amplify light by itself
+        (:meth:`_Hierarchy.set_closure`; default True). Without it the far-field cluster model's
+        errors reach the radiosity unchecked, and a nearly closed object of reflectance close to
+        1 can amplify them until the sweeps diverge (the modern hall's lamp holders).
     acceleration : {"anderson", None}
         How the sweeps converge: ``"anderson"`` (default) mixes each Jacobi sweep with the last
         few (:mod:`hradio.solve.acceleration`; GMRES-like, tens of sweeps where plain Jacobi
