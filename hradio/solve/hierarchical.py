@@ -108,6 +108,9 @@ class _Hierarchy:
         self.Bx = self.B.copy()
         self.spread = np.zeros_like(self.B)
         self.enclosed = np.full(self.tree.n_nodes, np.nan)  # measured lazily, for leaves
+        #: (2, n_nodes) scale of each leaf's element and cluster irradiance (set_closure; None:
+        #: none yet, or the tree has grown since)
+        self.closure = None
 
     def _exposure(self, ids):
         if self.exposure_sampler is None:
@@ -359,18 +362,16 @@ class _Hierarchy:
 
     def sweep(self, links: Links, extra: np.ndarray | None = None):
         """One Jacobi sweep of gather + push-pull; returns the new (B, Bx) of every node.
-        ``extra``: irradiance (n_nodes, 3) gathered elsewhere (cluster links)."""
+        ``extra``: irradiance (n_nodes, 3) gathered elsewhere (cluster links; pushed in place)."""
         t = self.tree
         n = t.n_nodes
         H = self.irradiance(links)
         leaf = t.first_child < 0
-        closure = getattr(self, "closure", None)
-        if closure is not None and closure.shape[1] != n:
-            closure = None
+        closure = self.closure if self.closure is not None and self.closure.shape[1] == n else None
         if closure is not None:
             H[leaf] *= closure[0, leaf, None]
-        if extra is not None:
-            Hc = self.push(extra.copy())
+        if extra is not None:  # pushed in place: the cluster gather made it for this sweep
+            Hc = self.push(extra)
             H[leaf] += Hc[leaf] * (1.0 if closure is None else closure[1, leaf, None])
         e = self.exposure
         E, rho = self.nodes.emission, self.nodes.reflectance
