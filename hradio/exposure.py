@@ -106,18 +106,19 @@ class Exposure:
         the radiosity side of a patch. It estimates sum_j F_ij, all that the element's links can
         gather (1 in an enclosure; rays that escape or hit a black surface lower it). 1 for an
         element wholly buried (nothing to gather, nothing to bound)."""
-        return self._estimate(vertices, normals, ids, samples, 2, which=1)
+        return self._estimate(vertices, normals, ids, samples, 2, enclosure=True)
 
-    def _estimate(self, vertices, normals, ids, m, round_, which=0):
+    def _estimate(self, vertices, normals, ids, m, round_, enclosure=False):
         out = np.empty(len(vertices))
         per = max(1, BATCH_RAYS // m)
         for s in range(0, len(vertices), per):  # batches of elements, each one drjit kernel
             e = min(len(vertices), s + per)
-            out[s:e] = self._batch(vertices[s:e], normals[s:e], ids[s:e], m, round_)[which]
+            out[s:e] = self._batch(vertices[s:e], normals[s:e], ids[s:e], m, round_, enclosure=enclosure)
         self.rays_traced += len(vertices) * m
         return out
 
-    def _batch(self, vertices, normals, ids, m, round_):
+    def _batch(self, vertices, normals, ids, m, round_, enclosure=False):
+        """Exposed fraction of each element, or with ``enclosure`` its enclosed fraction."""
         import drjit as dr
         import mitsuba as mi
 
@@ -148,15 +149,16 @@ class Exposure:
         back = hit & (dr.dot(its.n, d) > 0)
         inside_back = dr.gather(mi.Bool, mi.Bool(np.ascontiguousarray(self.inside[:, 1])), prim, hit)
         buried = back & inside_back
+        count = dr.zeros(mi.Float, k)
+        dr.scatter_reduce(dr.ReduceOp.Add, count, dr.select(buried, 1.0, 0.0), elem)
+        if not enclosure:
+            dr.eval(count)
+            return 1.0 - count.numpy().astype(np.float64) / m
         # the side that the ray hits is a patch (its radiosity side faces the ray's origin)
         carries = mi.Bool(np.ascontiguousarray(self.carries.ravel()))
         patch = hit & dr.gather(mi.Bool, carries, prim * 2 + dr.select(back, mi.UInt32(1), mi.UInt32(0)), hit)
-        count = dr.zeros(mi.Float, k)
         seen = dr.zeros(mi.Float, k)
-        dr.scatter_reduce(dr.ReduceOp.Add, count, dr.select(buried, 1.0, 0.0), elem)
         dr.scatter_reduce(dr.ReduceOp.Add, seen, dr.select(patch & ~buried, 1.0, 0.0), elem)
         dr.eval(count, seen)
-        buried_n = count.numpy().astype(np.float64)
-        exposed_n = m - buried_n
-        enclosed = np.where(exposed_n > 0, seen.numpy() / np.where(exposed_n > 0, exposed_n, 1.0), 1.0)
-        return 1.0 - buried_n / m, enclosed
+        exposed_n = m - count.numpy().astype(np.float64)
+        return np.where(exposed_n > 0, seen.numpy() / np.where(exposed_n > 0, exposed_n, 1.0), 1.0)

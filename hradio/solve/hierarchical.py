@@ -361,7 +361,8 @@ class _Hierarchy:
                 "n_gain_capped": int(over.sum()), "enclosed_area": float(A[enclosed].sum() / A.sum()) if G.size else 0.0}
 
     def sweep(self, links: Links, extra: np.ndarray | None = None):
-        """One Jacobi sweep of gather + push-pull; returns the new (B, Bx) of every node.
+        """One Jacobi sweep of gather + push: returns the new (B, Bx) (n_nodes, 3) with the leaf
+        rows set; :meth:`pull` fills the inner nodes (the caller may mix the leaves first).
         ``extra``: irradiance (n_nodes, 3) gathered elsewhere (cluster links; pushed in place)."""
         t = self.tree
         n = t.n_nodes
@@ -380,7 +381,7 @@ class _Hierarchy:
         B[leaf] = E[leaf] + rho[leaf] * H[leaf]
         el = e[leaf, None]
         Bx[leaf] = E[leaf] + rho[leaf] * H[leaf] / np.where(el > 0, el, 1.0)
-        return self.pull(B, Bx)
+        return B, Bx
 
     def pull(self, B, Bx, *, spread=True):
         """Fill the inner nodes of (B, Bx) (n_nodes, 3), whose leaf rows are set, from their
@@ -642,13 +643,11 @@ def solve_hierarchical(
             res = relative_change(B[leaf], h.B[leaf])
             iterations += 1
             residuals.append(res)
-            if mixer is None or res <= tol:
-                h.B, h.Bx = B, Bx
-            else:
+            if mixer is not None and res > tol:
                 x = np.concatenate([h.B[leaf], h.Bx[leaf]]).ravel()
                 mixed = mixer.step(x, np.concatenate([B[leaf], Bx[leaf]]).ravel()).reshape(2 * nl, 3)
                 B[leaf], Bx[leaf] = mixed[:nl], mixed[nl:]
-                h.B, h.Bx = h.pull(B, Bx)
+            h.B, h.Bx = h.pull(B, Bx)  # once per sweep, after any mixing
             if callback is not None and callback(SolverState(iterations, h.B, res)):
                 status = "stopped"
                 return False
