@@ -40,8 +40,8 @@ source with a first-order receiver fit was a strict bound but lost 25% of the li
 (:meth:`hradio.solve.hierarchical._Hierarchy.set_closure`): a leaf's cluster irradiance is scaled
 so that, in a uniform environment, it gathers no more than all the light around it, and exactly
 that where it is enclosed (measured, generated rooms against Mitsuba path-traced images at eps
-1e-3: CIEDE2000 2.08 instead of 2.97 with 1009 triangles, 2.64 instead of 2.59 with 15997, relMSE
-0.017 / 0.023 and 0.022 / 0.024; absorbed/emitted 0.976 and 0.928, since closure fixes each
+1e-3: CIEDE2000 2.11 instead of 2.97 with 1009 triangles, 2.64 instead of 2.59 with 15997, relMSE
+0.017 / 0.023 and 0.022 / 0.024; absorbed/emitted 0.974 and 0.930, since closure fixes each
 receiver's sum of form factors, not each source's).
 
 A link the refinement could not open because the link budget ran out is evaluated with the
