@@ -59,8 +59,12 @@ def inside_sides(scene) -> np.ndarray:
     refl = scene.reflectance
     emis = scene.emission
     carries = (refl.max(axis=2) > 0) | (emis.max(axis=2) > 0)
+    # a two-sided surface has no inside, even a black one (its back side carries nothing, like
+    # a solid's, but it is a sheet: the occluder's blocker, a lamp shade)
+    twosided = np.array([bool(s.twosided) for s in scene.shapes], dtype=bool)
+    sheet = twosided[scene.shape_index] if twosided.size else np.zeros(len(refl), dtype=bool)
     out = np.zeros(carries.shape, dtype=bool)
-    out[:, BACK] = ~carries[:, BACK]
+    out[:, BACK] = ~carries[:, BACK] & ~sheet
     return out
 
 

@@ -45,6 +45,19 @@ def test_cornell_floor_exposure_is_the_area_outside_the_blocks():
         assert (e[shape == names.index(wall)] == 1.0).all()
 
 
+def test_a_black_two_sided_sheet_buries_nothing():
+    """scenes/occluder.xml: the blocker is a two-sided black square (reflectance 0 on both
+    sides, nothing carried on either). Its back is not the inside of a solid, so every point of
+    the floor, the light and the blocker is exposed: e = 1 exactly (before December 2026 a black
+    back counted as a solid's inside and floor elements near the shadow showed e down to 0.66,
+    which shifted the push-down and the links' shadow rays)."""
+    scene = hradio.load_scene(SCENES / "occluder.xml")
+    assert [s.twosided for s in scene.shapes] == [False, False, True]
+    el = uniform_elements(scene, max_edge=0.25)[-1]
+    e = Exposure(scene, Visibility(scene))(el.vertices, el.normals, np.arange(el.n_elements))
+    assert (e == 1.0).all()
+
+
 def _furnace_with_block():
     """Closed 4 x 4 x 4 room (inward faces) with a one-sided 1 x 1 x 1 cube standing on the
     floor (outward faces, no bottom): every surface E = 1, rho = 0.5."""
