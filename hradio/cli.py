@@ -34,8 +34,8 @@ def _parser():
                    help="solver (default hierarchical)")
     r.add_argument("--max-edge", type=float, default=None,
                    help="dense: longest element edge in scene units (default: about "
-                        f"{DEFAULT_ELEMENT_BUDGET} elements); hierarchical: the finest element edge "
-                        "(sets --min-area to an equilateral triangle of that edge)")
+                        f"{DEFAULT_ELEMENT_BUDGET} elements); hierarchical: the base mesh, every leaf at most "
+                        "this long (default none: the refinement makes the leaves)")
     r.add_argument("--eps", type=float, default=None,
                    help="hierarchical: refinement threshold, a fraction of the emitted power (default 1.7e-5)")
     r.add_argument("--min-area", type=float, default=None,
@@ -103,13 +103,13 @@ def _render(args):
                 options["eps"] = args.eps
             if args.min_area is not None:
                 options["min_area"] = args.min_area
-            elif args.max_edge is not None:
-                options["min_area"] = 3**0.5 / 4 * args.max_edge**2
+            if args.max_edge is not None:
+                options["max_edge"] = args.max_edge
             if args.link_budget is not None:
                 options["link_budget"] = args.link_budget
             if args.clustering != "auto":
                 options["clustering"] = args.clustering == "on"
-            setting = ", ".join(f"{k} {v:.4g}" for k, v in options.items() if k in ("eps", "min_area")) or "defaults"
+            setting = ", ".join(f"{k} {v:.4g}" for k, v in options.items() if k in ("eps", "min_area", "max_edge")) or "defaults"
             import importlib
 
             hier = importlib.import_module("hradio.solve.hierarchical")

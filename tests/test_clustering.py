@@ -84,8 +84,10 @@ def test_closure_brings_the_clustered_furnace_closer():
     longer reach the radiosity (B = E / (1 - rho) = 2 exactly); what remains is the element
     links' own closure error (8 shadow rays a link), which closure leaves alone. Measured at
     eps 1e-3, left out the cube faces flush with the walls (coplanar contact, nothing to
-    gather: B = 1): median element error 0.62% with closure, 1.21% without; area mean 1.76%
-    and 2.26%. Limits: 0.6 and 0.9 times the figure without."""
+    gather: B = 1): median element error 0.48% with closure, 0.63% without; area mean 1.46%
+    and 1.72% (December 2026, with the final gather's own shadow rays on partly visible links,
+    which halved the error without closure: it was 1.21%, 0.62% with closure). Limits: 0.85 and
+    0.9 times the figure without, and a median below 0.55% with closure."""
     scene = _furnace_with_objects()
     errors = {}
     for closure in (False, True):
@@ -97,7 +99,8 @@ def test_closure_brings_the_clustered_furnace_closer():
         errors[closure] = (float(np.median(e[free])), float((e * A)[free].sum() / A[free].sum()))
     assert sol.stats["n_closure_raised"] > 0 and sol.stats["n_closure_capped"] > 0
     assert sol.stats["enclosed_area"] > 0.95
-    assert errors[True][0] < 0.6 * errors[False][0], errors
+    assert errors[True][0] < 0.85 * errors[False][0], errors
+    assert errors[True][0] < 5.5e-3, errors
     assert errors[True][1] < 0.9 * errors[False][1], errors
 
 

@@ -220,3 +220,79 @@ def test_child_columns_map_to_tree_slots():
     index = h._slots(roots, np.tile(np.arange(4.0), (len(roots), 1))).astype(int)  # vertex column per slot
     got = np.take_along_axis(child_centroids(h.nodes.vertices[roots]), index[:, :, None], axis=1)
     np.testing.assert_allclose(got, want, atol=1e-12)
+
+
+def test_base_mesh_is_the_dense_mesh_and_agrees_with_it():
+    """max_edge gives the hierarchy the dense solver's uniform mesh as leaves (same triangles,
+    sides and cells); with eps small the links are accurate and every leaf gathers with its own
+    form factors (the final gather), so the solution equals the dense one on that mesh, per
+    element to the issue's relative 1e-3 (measured 5.3e-5 at eps 1e-5, 192 elements)."""
+    scene = hradio.load_scene(SCENES / "cube-emitting-floor.xml")
+    h = hradio.solve(scene, method="hierarchical", eps=1e-5, max_edge=0.36, rtol=1e-10)
+    d = hradio.solve(scene, method="dense", max_edge=0.36, rtol=1e-10)
+    assert h.n_elements == d.n_elements == 192
+    np.testing.assert_allclose(h.radiosity[_match(h, d)], d.radiosity, rtol=1e-3)
+    assert h.options["max_edge"] == 0.36
+
+
+def test_base_mesh_links_do_not_grow_with_the_leaves():
+    """scenes/occluder.xml at eps 1e-4: the links are placed where the oracle accepts them,
+    whatever the mesh below, so a base mesh 4x finer (2080 -> 8320 leaves) keeps the same links
+    (measured 2033 and 2033, the unmeshed solve's too); only the final gather's (leaf, link)
+    pairs follow the leaves, about linearly. Limits: links within 10%, pairs below 6x."""
+    scene = hradio.load_scene(SCENES / "occluder.xml")
+    a = hradio.solve(scene, method="hierarchical", eps=1e-4, max_edge=0.25)
+    b = hradio.solve(scene, method="hierarchical", eps=1e-4, max_edge=0.125)
+    assert (a.n_elements, b.n_elements) == (2080, 8320)
+    assert b.stats["n_links"] <= 1.1 * a.stats["n_links"]
+    assert a.stats["n_final_gather_pairs"] < b.stats["n_final_gather_pairs"] < 6 * a.stats["n_final_gather_pairs"]
+
+
+def _direct_irradiance(points, n=64):
+    """Irradiance [W/m^2] at floor points of scenes/occluder.xml (normal +y) straight from its
+    0.5 x 0.5 light (B = 10 W/m^2, y = 2, facing down) past the 1 x 1 blocker (y = 1): midpoint
+    rule on an n x n grid of the light; a light point l is hidden from x when (x + l) / 2 lies in
+    the blocker (the scene's header). The light and the blocker are black, the floor sees nothing
+    else, so B = 0.5 H on the floor exactly."""
+    g = (np.arange(n) + 0.5) / n * 0.5 - 0.25
+    lx, lz = (a.ravel() for a in np.meshgrid(g, g, indexing="ij"))
+    px, pz = points[:, 0:1], points[:, 2:3]
+    r2 = (lx - px) ** 2 + (lz - pz) ** 2 + 4.0
+    hidden = (np.abs(px + lx) <= 1.0) & (np.abs(pz + lz) <= 1.0)
+    return 10.0 * np.sum(4.0 / (np.pi * r2**2) * ~hidden, axis=1) * 0.25 / n**2
+
+
+def test_final_gather_shadows_are_as_sharp_as_the_leaves():
+    """scenes/occluder.xml on a base mesh of 0.125 (8320 leaves) at eps 1e-4, whose links are
+    mostly coarser than the leaves: where a link is partly visible each leaf casts its own shadow
+    rays in the final gather, so the penumbra follows the leaves. Strip |z| < 0.35 across the
+    penumbra (0.75 < x < 1.25), bins 0.125 wide: the area means of B against the exact direct
+    light (_direct_irradiance at 15 points per leaf) are within 6.2% (measured; with the links'
+    own visible fraction inherited instead: 15%). Limit 8%."""
+    scene = hradio.load_scene(SCENES / "occluder.xml")
+    h = hradio.solve(scene, method="hierarchical", eps=1e-4, max_edge=0.125, rtol=1e-9)
+    assert h.stats["n_final_gather_rays"] > 0
+    floor = h.element_shape == h.shape_names.index("floor")
+    V, B, A = h.element_vertices[floor], h.radiosity[floor, 0], h.element_areas[floor]
+    c = V.mean(axis=1)
+    u = (np.array([(i, j) for i in range(5) for j in range(5 - i)], float) + 1 / 3) / 5
+    w = np.stack([1 - u.sum(1), u[:, 0], u[:, 1]], 1)
+    for lo in (0.75, 0.875, 1.0, 1.125):
+        sel = np.nonzero((np.abs(c[:, 2]) < 0.35) & (np.abs(c[:, 0]) >= lo) & (np.abs(c[:, 0]) < lo + 0.125))[0]
+        exact = 0.5 * _direct_irradiance(np.einsum("kj,njd->nkd", w, V[sel]).reshape(-1, 3)).reshape(len(sel), -1)
+        mean, mean_exact = np.sum(A[sel] * B[sel]), np.sum(A[sel] * exact.mean(axis=1))
+        assert abs(mean / mean_exact - 1.0) < 0.08, (lo, mean / mean_exact)
+
+
+def test_base_mesh_furnace_and_memory_refusal():
+    """The furnace box on a base mesh (3072 leaves): B = 2 on every leaf to the links'
+    quadrature (measured largest error 5.3e-5 at eps 1e-4; limit the final gather test's 2e-4).
+    A base mesh that would not fit is refused before anything is computed, naming max_edge."""
+    scene = hradio.load_scene(SCENES / "furnace-box.xml")
+    h = hradio.solve(scene, method="hierarchical", eps=1e-4, max_edge=0.125, rtol=1e-10)
+    assert h.n_elements == 3072
+    assert np.abs(h.radiosity / 2.0 - 1.0).max() < 2e-4
+    with pytest.raises(hradio.MemoryBudgetError, match="max_edge"):
+        hradio.solve(scene, method="hierarchical", max_edge=1e-4)
+    with pytest.raises(ValueError, match="max_edge"):
+        hradio.solve(scene, method="hierarchical", max_edge=-1.0)

@@ -185,3 +185,19 @@ def test_saved_solution_renders_in_a_fresh_process(tmp_path, furnace_solution):
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr[-2000:]
     np.testing.assert_allclose(hradio.read_exr(out), furnace_solution.render(0, spp=4), rtol=1e-5, atol=1e-6)
+
+
+def test_cli_max_edge_is_the_hierarchical_base_mesh(tmp_path, capsys):
+    """`hradio render --max-edge L` under the default (hierarchical) method gives that base
+    mesh (scenes/occluder.xml at 0.25: 2080 leaves, saved with the solution's options); a mesh
+    that cannot fit is refused in one line that names max_edge, exit status 2, nothing written."""
+    from hradio.cli import main
+
+    out, saved = tmp_path / "o.exr", tmp_path / "s.npz"
+    assert main(["render", str(SCENES / "occluder.xml"), "-o", str(out), "--max-edge", "0.25",
+                 "--save-solution", str(saved), "--quiet"]) == 0
+    sol = hradio.load_solution(saved)
+    assert sol.n_elements == 2080 and sol.options["max_edge"] == 0.25 and out.exists()
+    bad = tmp_path / "bad.exr"
+    assert main(["render", str(SCENES / "occluder.xml"), "-o", str(bad), "--max-edge", "1e-4", "--quiet"]) == 2
+    assert "max_edge" in capsys.readouterr().err and not bad.exists()

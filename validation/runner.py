@@ -91,16 +91,20 @@ def solve_options(case: Case, method: str | None = None, **overrides) -> dict:
     """The case's ``hradio.solve`` keyword arguments, with ``method``, the case's options for the
     chosen method (``Case.method_options``) and overrides applied, in that order.
 
-    When ``method`` overrides the case's own, options the chosen solver does not take (for
-    instance the dense solver's ``max_edge`` under ``hierarchical``) are dropped, so any case runs
-    under either method.
+    When ``method`` overrides the case's own, the case's mesh (``max_edge``) and the options the
+    chosen solver does not take are dropped, so any case runs under either method.
     """
     import inspect
 
     from hradio.solve import SOLVE_METHODS
 
     options = dict(case.solve_options)
-    if method is not None:
+    if method is not None and method != options.get("method"):
+        # the case's mesh is its own method's: the hierarchical solver makes its own leaves
+        # (its max_edge, a base mesh, is only used where the case asks for it per method)
+        options.pop("max_edge", None)
+        options["method"] = method
+    elif method is not None:
         options["method"] = method
     chosen = options.get("method")
     options.update(case.method_options.get(chosen, {}))

@@ -469,6 +469,7 @@ class Clustering:
                 self.links = ClusterLinks.concatenate([self.links, *self._hidden, *self._negligible])
                 self._hidden, self._negligible = [], []
         L = self.links
+        self.last_opened = 0
         if L.n_links == 0:
             return np.zeros(0, np.int64), np.zeros(0, np.int64), False
         # the flux each link would carry if fully visible: its error counts even when the rays
@@ -520,6 +521,7 @@ class Clustering:
             if dormant.any():
                 self.links = L.select(~dormant)
             return np.zeros(0, np.int64), np.zeros(0, np.int64), False
+        self.last_opened = int(open_.sum())
         sel = L.select(open_)
         keep = L.select(~open_ & ~dormant)
         s_self = sel.receiver == sel.source

@@ -66,6 +66,13 @@ LINK_NEAR_RTOL = 1e-3
 CLUSTER_MIN_PATCHES = 512
 #: Stopping tolerance of the sweeps between refinement rounds (the last round meets ``rtol``).
 INTERMEDIATE_RTOL = 1e-3
+#: Multigridding ends when a refinement round refines fewer than this share of the links: the
+#: radiosity then hardly moves any more, and further rounds only nudge a few links that sit at
+#: the threshold (each round costs a gather plan, a closure probe and sweeps over *all* links).
+#: Measured on the Cornell box at eps 1e-6 (December 2026): the rounds after the first
+#: 1.036M links refined 3,300, 449, 188, 84, ... links (0.3 %, 0.04 %, ...), 11 rounds and
+#: 45 % of the solve's time for the last 0.4 % of its links. 0 gives the strict rule.
+SETTLED_SHARE = 1e-3
 #: Closure (``set_closure``): a leaf's element links may gather at most MAX_GAIN / rho of a
 #: uniform environment, so that no leaf amplifies light by itself (rho G < 1).
 MAX_GAIN = 0.999
@@ -111,6 +118,19 @@ class _Hierarchy:
         #: (2, n_nodes) scale of each leaf's element and cluster irradiance (set_closure; None:
         #: none yet, or the tree has grown since)
         self.closure = None
+        #: shadow rays of the final gather's partly visible pairs (final_gather)
+        self.n_final_rays = 0
+
+    def split_to(self, levels: np.ndarray) -> None:
+        """Split every patch k uniformly down to ``levels[k]`` (the base mesh; one split per
+        level, whole-array)."""
+        levels = np.asarray(levels, dtype=np.int64)
+        while True:
+            t = self.tree
+            todo = np.nonzero((t.first_child < 0) & (t.level < levels[t.patch]))[0]
+            if not todo.size:
+                return
+            self.split(todo)
 
     def _exposure(self, ids):
         if self.exposure_sampler is None:
@@ -148,7 +168,8 @@ class _Hierarchy:
         w[back] = w[back][:, [0, 2, 1, 3]]
         return w
 
-    def final_gather(self, links: Links, *, max_pairs: int) -> int:
+    def final_gather(self, links: Links, *, max_pairs: int, visibility=None, n_rays: int = 0,
+                     stream_offset: int = 0) -> int:
         """Flatten links onto the leaves below their receivers (the final gather); returns the
         number of (leaf, link) pairs made.
 
@@ -160,7 +181,14 @@ class _Hierarchy:
         gathers with its own geometry instead of an inherited share, so leaf closure
         sum_s F_ls = 1 holds in an enclosure whatever the mix of link levels. Links whose
         receiver has the fewest leaves are flattened first, up to ``max_pairs`` pairs; the others
-        keep the child-weighted push. Sweeps use it from now on (see :meth:`_gather_plan`)."""
+        keep the child-weighted push. Sweeps use it from now on (see :meth:`_gather_plan`).
+
+        With ``visibility`` (and ``n_rays`` > 0), a pair whose link is partly visible
+        (0 < H_rs < 1: a shadow boundary crosses the link) gets its own visible fraction H_ls from
+        ``n_rays`` shadow rays between the leaf and s, and the irradiance F_ls H_ls: the shadow
+        is then as sharp as the leaves, not as the link (on a fully exposed leaf, where the link's
+        k and e_l are 1; a partly buried leaf keeps the link's H, k and e_l).
+        """
         from ..formfactor import triangle_form_factors
         from ..segments import segment_arange
 
@@ -213,6 +241,19 @@ class _Hierarchy:
         exposed = np.bincount(pk, weights=A * F * el, minlength=links.n_links)
         k = np.where(exposed > 0, total / np.where(exposed > 0, exposed, 1.0), 0.0)
         weight = F * el * k[pk] / links.unoccluded[pk]  # the sweep multiplies by F_l S_l = F0_l H_l S_l
+        self.n_final_rays = 0
+        if visibility is not None and n_rays > 0:
+            Hl = links.visibility[pk]
+            # not on a partly buried leaf: its few rays would misjudge the buried share that its
+            # exposure (from EXPOSURE_SAMPLES rays) divides out of Bx (measured: a sliver 1/64
+            # exposed showed 1.58 instead of 2 in a furnace); it keeps the link's H and k
+            partial = np.nonzero((Hl > 0) & (Hl < 1) & (F > 0) & (el >= 1.0))[0]
+            if partial.size:
+                Hp = visibility.pair_fraction(self.nodes.vertices[pl[partial]],
+                                              self.nodes.vertices[links.source[pk[partial]]], n_rays=n_rays,
+                                              stream_offset=stream_offset)
+                weight[partial] = F[partial] * Hp / links.form_factor[pk[partial]]
+                self.n_final_rays = int(partial.size) * n_rays
         self._final = {"key": (id(links), links.n_links, n), "flat": flat, "leaf": pl, "link": pk, "weight": weight}
         self._plan_key = None
         return int(len(pl))
@@ -444,6 +485,10 @@ HIDDEN_LINK_SHARE = 1.0 / 8.0
 #: Bytes per (leaf, link) pair of the final gather (index, link, weight, and the gather's
 #: temporaries in the sweeps).
 BYTES_PER_FINAL_PAIR = 40.0
+#: Bytes per leaf of a base mesh (``max_edge``): the node arrays (geometry, radiosity, exposure,
+#: closure) of the leaf and its share of the inner nodes, with the sweeps' temporaries. The
+#: final gather's pairs (a few hundred per leaf) have their own budget, ``max_final_pairs``.
+BYTES_PER_BASE_LEAF = 2e3
 #: Default memory the links may use: half the free memory, at most this (4 GiB), so that large
 #: scenes stay within about 8 GiB in all on a workstation.
 DEFAULT_MEMORY_LIMIT = 4 << 30
@@ -469,6 +514,7 @@ def solve_hierarchical(
     *,
     eps: float = DEFAULT_EPS,
     min_area: float | None = None,
+    max_edge: float | None = None,
     rtol: float = 1e-6,
     max_iterations: int = 1000,
     max_refinements: int = 256,
@@ -495,7 +541,20 @@ def solve_hierarchical(
         Refinement threshold as a fraction of the scene's total emitted power (default 1.7e-5):
         a link whose estimated error of transferred power exceeds ``eps * P`` is refined.
     min_area : float, optional
-        No element is split below this area (scene units^2); default ``1e-5`` of the total area.
+        No element is split below this area (scene units^2); default ``1e-5`` of the total area,
+        or with ``max_edge`` the area of the smallest element of the base mesh.
+    max_edge : float, optional
+        Base mesh: before refinement every patch is split uniformly until no element edge is
+        longer than ``max_edge`` (scene units; the dense solver's mesh of the same ``max_edge``),
+        so the leaves are at least that fine (with the default ``min_area``, then the smallest
+        base element's area, they are the base mesh); None (default): the leaves are only what
+        the refinement makes. The links are still placed hierarchically above the leaves, each at
+        the coarsest pair of levels the oracle accepts, and the final gather gives every leaf
+        its own form factor to each of its ancestors' sources: the leaf count sets the image's
+        resolution and ``eps`` the links' accuracy, so the links grow about linearly with the
+        leaves (Hanrahan et al. 1991, whose minimum area A_eps plays this role). A base mesh
+        of more than ``memory_limit / BYTES_PER_BASE_LEAF`` leaves is refused with
+        :class:`~hradio.errors.MemoryBudgetError` before anything is computed.
     rtol : float
         Stopping test of the sweeps (max relative change of B, default 1e-6).
     max_iterations : int
@@ -505,7 +564,8 @@ def solve_hierarchical(
         down, each round starts again from the top with the new radiosity). Reaching it ends
         the solve with status ``"max_refinements"`` (complete for the links made so far).
     n_rays : int
-        Shadow rays per link (default 8).
+        Shadow rays per link, and per (leaf, link) pair of the final gather where the link is
+        partly visible (default 8).
     seed : int
         Visibility sampler seed: the same seed gives the same links and radiosity bit for bit.
     oracle : str
@@ -524,7 +584,9 @@ def solve_hierarchical(
         After the refinement has converged, let every leaf gather over the links of its
         ancestors with its own form factors (:meth:`_Hierarchy.final_gather`) and sweep again
         (default True): leaf closure then holds in enclosures (the furnace is exact) and
-        elements do not inherit their parent's geometry.
+        elements do not inherit their parent's geometry. Where such a link is partly visible
+        (a shadow boundary crosses it) the leaf also casts its own ``n_rays`` shadow rays to the
+        source, so shadows are as sharp as the leaves rather than the links.
     closure : bool
         Scale each leaf's cluster irradiance so that its sum of form factors, measured by a
         furnace probe each time the links change, is 1 where the leaf is enclosed and at most 1
@@ -572,6 +634,22 @@ def solve_hierarchical(
             link_budget = max(1000, int(limit / BYTES_PER_LINK))
         if max_final_pairs is None:
             max_final_pairs = max(0, int(limit / 4 / BYTES_PER_FINAL_PAIR))
+    base_levels = None
+    min_area_given = min_area
+    if max_edge is not None:
+        from ..errors import MemoryBudgetError
+        from ..mesh import level_for_max_edge
+        from .dense import available_memory
+
+        base_levels = level_for_max_edge(scene, patches_of(scene).triangle, max_edge)
+        n_base = int(np.sum(np.left_shift(np.int64(1), 2 * base_levels)))
+        limit = memory_limit if memory_limit is not None else min(available_memory() // 2, DEFAULT_MEMORY_LIMIT)
+        if n_base * BYTES_PER_BASE_LEAF > limit:
+            raise MemoryBudgetError(
+                f"max_edge {max_edge:g} makes a base mesh of {n_base} elements, about "
+                f"{n_base * BYTES_PER_BASE_LEAF / 2**30:.2f} GiB of element arrays, more than the "
+                f"{limit / 2**30:.2f} GiB allowed (memory_limit); use a larger max_edge, or none (the "
+                "refinement then makes the leaves it needs)")
     seconds = {"initial_links": 0.0, "refine": 0.0, "links": 0.0, "solve": 0.0, "final_gather": 0.0, "closure": 0.0}
     t_start = time.perf_counter()
     visibility = Visibility(scene, seed=seed)
@@ -579,6 +657,10 @@ def solve_hierarchical(
     h = _Hierarchy(scene, sampler if exposure else None, sampler if closure else None)
     if min_area is None:
         min_area = MIN_AREA_FRACTION * float(h.nodes.areas.sum())
+    if base_levels is not None:
+        h.split_to(base_levels)
+        if min_area_given is None:  # the leaves are the base mesh (like the dense solver's)
+            min_area = float(h.nodes.areas[h.tree.first_child < 0].min())
     if clustering is None:
         clustering = h.patches.n_patches > CLUSTER_MIN_PATCHES
     cl = None
@@ -597,7 +679,8 @@ def solve_hierarchical(
         n_initial = links.n_links
     streams = 2 * n_initial
     seconds["initial_links"] = time.perf_counter() - t_start
-    total_power = float((h.nodes.emission * h.nodes.areas[:, None]).sum(axis=0).max())
+    roots = slice(0, h.patches.n_patches)  # (the base mesh has added inner nodes and leaves)
+    total_power = float((h.nodes.emission[roots] * h.nodes.areas[roots, None]).sum(axis=0).max())
     budget_hit = False
 
     # Hidden links: links the oracle kept although all their shadow rays were blocked (F = 0).
@@ -616,6 +699,7 @@ def solve_hierarchical(
     iterations = 0
     status = "max_iterations"
     passes = 0
+    rounds = 0
     bar = tqdm(desc="hierarchical", disable=not progress, leave=False, unit="pass")
 
     closure_stats = {"max_closure": None, "mean_closure": None, "n_closure_capped": 0, "n_closure_raised": 0,
@@ -668,6 +752,7 @@ def solve_hierarchical(
         if cl is not None:
             cl.wake_hidden()
         settled = []
+        n_refined = 0  # links refined (element) or opened (cluster) in this round
         while passes < max_refinements:
             if link_budget is not None and n_all_links(settled) >= link_budget:
                 budget_hit = True
@@ -679,6 +764,7 @@ def solve_hierarchical(
                                                total_power=total_power, max_new=link_budget - n_all_links(settled),
                                                spread=h.spread, min_area=min_area)
                 budget_hit |= cl.budget_limited
+                n_refined += cl.last_opened
                 if er.size:
                     new = evaluate_links(er, es, h.nodes.vertices, h.nodes.normals, visibility, n_rays=n_rays,
                                          stream_offset=streams, near_rtol=LINK_NEAR_RTOL, node_exposure=h.exposure)
@@ -707,6 +793,7 @@ def solve_hierarchical(
                 break
             changed = True
             passes += 1
+            n_refined += int(refine.sum())
             if not refine.any():
                 links = Links.empty()
                 continue
@@ -732,9 +819,13 @@ def solve_hierarchical(
             bar.set_postfix(nodes=h.tree.n_nodes, links=links.n_links + sum(p.n_links for p in settled))
         links = Links.concatenate([*settled, links])
         seconds["refine"] += time.perf_counter() - t0
+        # a round that refined only a sliver of the links is the last one (SETTLED_SHARE)
+        # (never the first round: it refined with the emission alone, before any light bounced)
+        rounds += 1
+        settling = changed and rounds > 1 and n_refined <= SETTLED_SHARE * n_all_links()
         # ---- solve with the current links: loosely while refinement goes on (multigridding
         # only needs the light roughly in place to refine), to rtol once it has stopped
-        final_round = not changed or budget_hit or passes >= max_refinements
+        final_round = not changed or settling or budget_hit or passes >= max_refinements
         t0 = time.perf_counter()
         ok = solve_sweeps(rtol if final_round else max(rtol, INTERMEDIATE_RTOL))
         seconds["solve"] += time.perf_counter() - t0
@@ -743,7 +834,7 @@ def solve_hierarchical(
         if budget_hit:
             status = "budget"
             break
-        if not changed:
+        if not changed or settling:
             status = "converged"
             break
         if passes >= max_refinements:
@@ -752,7 +843,8 @@ def solve_hierarchical(
     n_final_pairs = 0
     if final_gather and status in ("converged", "budget", "max_refinements"):
         t0 = time.perf_counter()
-        n_final_pairs = h.final_gather(links, max_pairs=max_final_pairs)
+        n_final_pairs = h.final_gather(links, max_pairs=max_final_pairs,
+                                       visibility=visibility, n_rays=n_rays, stream_offset=streams)
         seconds["final_gather"] = time.perf_counter() - t0
         if n_final_pairs:
             kept = status
@@ -789,6 +881,7 @@ def solve_hierarchical(
         "n_rays": visibility.rays_traced + (0 if sampler is None else sampler.rays_traced),
         "n_exposure_rays": 0 if sampler is None else sampler.rays_traced,
         "n_final_gather_pairs": n_final_pairs,
+        "n_final_gather_rays": h.n_final_rays,
         **closure_stats,
         "refinement_passes": passes,
         "iterations": iterations,
@@ -800,7 +893,7 @@ def solve_hierarchical(
         "seconds": seconds,
     }
     message = {
-        "converged": f"converged: links stable after {passes} refinement passes, {iterations} sweeps "
+        "converged": f"converged: links stable (to {SETTLED_SHARE:g} of them) after {passes} refinement passes, {iterations} sweeps "
                      f"(relative change {residuals[-1]:.2e} <= rtol {rtol:g})",
         "max_iterations": f"not converged after {iterations} sweeps (relative change {residuals[-1]:.2e} > rtol {rtol:g})",
         "stopped": f"stopped by the callback after {iterations} sweeps",
@@ -815,7 +908,7 @@ def solve_hierarchical(
                    stats=stats, status=status, message=message, method="hierarchical",
                    exposure=None if not exposure else h.exposure[leaves],
                    options={"eps": eps, "min_area": min_area, "rtol": rtol, "max_iterations": max_iterations,
-                            "n_rays": n_rays, "seed": seed, "oracle": oracle, "clustering": bool(clustering),
+                            "max_edge": max_edge, "n_rays": n_rays, "seed": seed, "oracle": oracle, "clustering": bool(clustering),
                             "exposure": bool(exposure), "final_gather": bool(final_gather), "closure": bool(closure),
                             "acceleration": acceleration,
                             "link_budget": link_budget})
