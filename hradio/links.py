@@ -115,7 +115,7 @@ def _evaluate_batch(receiver, source, node_vertices, node_normals, visibility, *
 
     ``near_rtol`` loosens the adaptive quadrature of near pairs (the kernel's default when None);
     its error estimate goes into ``quadrature_error``, which the refinement oracle weighs."""
-    from .formfactor import point_to_triangle, triangle_form_factors_with_error
+    from .formfactor import node_form_factors_with_error, point_to_triangle
 
     receiver = np.asarray(receiver, dtype=np.int64)
     source = np.asarray(source, dtype=np.int64)
@@ -124,7 +124,8 @@ def _evaluate_batch(receiver, source, node_vertices, node_normals, visibility, *
         return Links.empty()
     rv = node_vertices[receiver]
     sv = node_vertices[source]
-    F0, err = triangle_form_factors_with_error(rv, sv, **({} if near_rtol is None else {"near_rtol": near_rtol}))
+    F0, err = node_form_factors_with_error(node_vertices, receiver, source,
+                                           **({} if near_rtol is None else {"near_rtol": near_rtol}))
     pts = child_centroids(rv).reshape(-1, 3)
     pf = point_to_triangle(pts, np.repeat(node_normals[receiver], 4, axis=0), np.repeat(sv, 4, axis=0)).reshape(n, 4)
     spread = pf.max(axis=1) - pf.min(axis=1)

@@ -492,3 +492,20 @@ def test_rule_kernel_lanes_and_unrolled_agree(monkeypatch):
     assert (f_lanes > 0).sum() > n // 5  # about a third of these random pairs face each other
     np.testing.assert_allclose(f_unrolled, f_lanes, rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(e_unrolled, e_lanes, rtol=1e-9, atol=1e-15)
+
+
+def test_node_indexed_form_factors_equal_the_pair_arrays():
+    """node_form_factors_with_error gathers the corners inside the kernels from one array of node
+    triangles; it must give triangle_form_factors_with_error's values bit for bit (far, mid, cut
+    and near pairs all occur among random triangles), and refuse indices outside the array."""
+    from hradio.formfactor import node_form_factors_with_error, triangle_form_factors_with_error
+
+    rng = np.random.default_rng(1)
+    V = rng.normal(size=(300, 3, 3))
+    r, s = rng.integers(0, 300, 20000), rng.integers(0, 300, 20000)
+    fa, ea = triangle_form_factors_with_error(V[r], V[s])
+    fn, en = node_form_factors_with_error(V, r, s)
+    assert 0.3 < (fa > 0).mean() < 0.9
+    assert np.array_equal(fa, fn) and np.array_equal(ea, en)
+    with pytest.raises(ValueError, match="source indices"):
+        node_form_factors_with_error(V, r[:3], np.array([0, 1, 300]))

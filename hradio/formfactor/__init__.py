@@ -5,7 +5,9 @@
   occlusion through a scene.
 - :func:`point_to_polygon`: differential area to polygon, closed form (numpy).
 - :func:`triangle_form_factors` / :func:`triangle_form_factors_with_error`: n triangle pairs at
-  once in drjit kernels (the solvers' path); :func:`point_to_triangle`: points to triangles.
+  once in drjit kernels (the solvers' path); :func:`node_form_factors_with_error`: the same for
+  pairs given as indices into one array of node triangles; :func:`point_to_triangle`: points to
+  triangles.
 
 Modules: ``pointpolygon`` (closed form), ``quadrature`` (adaptive area-to-area), ``kernels``
 (drjit), ``montecarlo``, ``occlusion``, ``rules`` (triangle quadrature), ``polygon``.
@@ -13,6 +15,7 @@ Modules: ``pointpolygon`` (closed form), ``quadrature`` (adaptive area-to-area),
 
 from .kernels import (
     classify_pairs,
+    node_form_factors_with_error,
     point_to_triangle,
     triangle_form_factors,
     triangle_form_factors_with_error,
@@ -32,6 +35,7 @@ __all__ = [
     "classify_pairs",
     "form_factor",
     "form_factor_with_error",
+    "node_form_factors_with_error",
     "point_to_polygon",
     "point_to_triangle",
     "triangle_form_factors",

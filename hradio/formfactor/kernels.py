@@ -93,8 +93,11 @@ _ALIGN = 128
 
 
 def _aligned(a: np.ndarray, dtype=np.float64) -> np.ndarray:
-    """Contiguous copy of ``a`` whose data pointer is ``_ALIGN``-byte aligned."""
+    """``a`` as a contiguous array whose data pointer is ``_ALIGN``-byte aligned: ``a`` itself
+    when it already is, else a copy."""
     a = np.asarray(a, dtype=dtype)
+    if a.flags.c_contiguous and a.ctypes.data % _ALIGN == 0:
+        return a
     size = a.dtype.itemsize
     buf = np.empty(a.size + _ALIGN // size, dtype=dtype)
     start = (-buf.ctypes.data % _ALIGN) // size
@@ -112,12 +115,27 @@ def _index(idx: np.ndarray):
 
 
 def _vec(a: np.ndarray):
-    """(..., 3) numpy -> mi.Vector3d over the leading axes (flattened), aligned copies."""
+    """(..., 3) numpy -> mi.Vector3d over the leading axes (flattened): one aligned contiguous
+    upload, the x, y, z columns gathered inside the kernels that use them (three strided numpy
+    copies cost more than the kernels they fed: measured 2.5 of the Cornell box's 5.9 s of link
+    evaluation at eps 1e-6)."""
+    return _strided(np.asarray(a, dtype=np.float64).reshape(-1, 3), 1)[0]
+
+
+def _triangle_vecs(tri: np.ndarray):
+    """(n, 3, 3) numpy -> [mi.Vector3d] * 3, corners 0, 1, 2 (see :func:`_vec`)."""
+    return _strided(np.asarray(tri, dtype=np.float64).reshape(-1, 9), 3)
+
+
+def _strided(rows: np.ndarray, m: int):
+    """(n, 3 m) float64 rows -> m mi.Vector3d, vector k from columns 3k .. 3k + 2."""
+    import drjit as dr
     import mitsuba as mi
 
-    _, vec = _types()
-    a = np.asarray(a, dtype=np.float64).reshape(-1, 3)
-    return vec(*(mi.Float64(_aligned(a[:, k])) for k in range(3)))
+    Float, vec = _types()
+    flat = Float(_aligned(np.ascontiguousarray(rows).reshape(-1)))
+    base = dr.arange(mi.UInt32, rows.shape[0]) * (3 * m)
+    return [vec(*(dr.gather(Float, flat, base + (3 * k + c)) for c in range(3))) for k in range(m)]
 
 
 def _edge_term(a, b, n):
@@ -181,7 +199,7 @@ def point_to_triangle(points, normals, triangles) -> np.ndarray:
 
     tri = np.asarray(triangles, dtype=np.float64).reshape(-1, 3, 3)
     x, n = _vec(points), dr.normalize(_vec(normals))
-    v0, v1, v2 = (_vec(tri[:, k]) for k in range(3))
+    v0, v1, v2 = _triangle_vecs(tri)
     f = point_to_triangle_dr(x, n, v0, v1, v2, dr.cross(v1 - v0, v2 - v0))
     dr.eval(f)
     return np.array(f.numpy(), dtype=np.float64)
@@ -301,7 +319,7 @@ def _classify_dr(r, s, far_ratio, mid_ratio):
 
 def _pair_corners(rv: np.ndarray, sv: np.ndarray):
     """The six corner arrays (receiver 0-2, source 0-2) of all pairs as mi.Vector3d."""
-    return [_vec(v[:, k]) for v in (rv, sv) for k in range(3)]
+    return [*_triangle_vecs(rv), *_triangle_vecs(sv)]
 
 
 def _classes_of(corners, far_ratio: float, mid_ratio: float) -> PairClasses:
@@ -420,9 +438,66 @@ def triangle_form_factors_with_error(
             f"receiver_vertices {rv.shape} and source_vertices {sv.shape} must have the same "
             "shape: one source triangle per receiver triangle."
         )
-    n = rv.shape[0]
-    f, err = np.zeros(n), np.zeros(n)
     corners = _pair_corners(rv, sv)
+
+    def corners_at(index):
+        return [dr.gather(type(c), c, index) for c in corners]
+
+    return _form_factors(corners, corners_at, lambda idx: (rv[idx], sv[idx]), rv.shape[0],
+                         rule=rule, far_ratio=far_ratio, mid_ratio=mid_ratio, near_rtol=near_rtol)
+
+
+def node_form_factors_with_error(
+    node_vertices,
+    receiver,
+    source,
+    *,
+    rule: TriangleRule = DUNAVANT_5,
+    far_ratio: float = FAR_RATIO,
+    mid_ratio: float = MID_RATIO,
+    near_rtol: float = NEAR_RTOL,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`triangle_form_factors_with_error` of the pairs ``node_vertices[receiver[i]]`` <-
+    ``node_vertices[source[i]]``, the same values bit for bit, with the corners gathered inside
+    the kernels from one upload of ``node_vertices`` (m, 3, 3) instead of two (n, 3, 3) arrays
+    made and copied per call: for the hierarchy's links and final-gather pairs, many pairs over
+    few nodes, building those arrays cost more than the kernels (measured: 0.8 s of numpy
+    gathers against 0.4 s of kernels for the Cornell box's 3.5M final-gather pairs)."""
+    import drjit as dr
+    import mitsuba as mi
+
+    V = _as_triangles(node_vertices, "node_vertices")
+    receiver = np.asarray(receiver, dtype=np.int64).ravel()
+    source = np.asarray(source, dtype=np.int64).ravel()
+    if receiver.shape != source.shape:
+        raise ValueError(f"receiver {receiver.shape} and source {source.shape} must have one entry per pair")
+    m = V.shape[0]
+    for name, a in (("receiver", receiver), ("source", source)):
+        if a.size and (a.min() < 0 or a.max() >= m):
+            raise ValueError(f"{name} indices must lie in [0, {m}) (rows of node_vertices)")
+    Float, vec = _types()
+    flat = Float(_aligned(V.reshape(-1)))
+    ends = (_index(receiver), _index(source))
+
+    def corners_at(index=None):
+        out = []
+        for e in ends:
+            base = (e if index is None else dr.gather(mi.UInt32, e, index)) * 9
+            out += [vec(*(dr.gather(Float, flat, base + (3 * k + c)) for c in range(3))) for k in range(3)]
+        return out
+
+    return _form_factors(corners_at(), corners_at, lambda idx: (V[receiver[idx]], V[source[idx]]),
+                         receiver.shape[0], rule=rule, far_ratio=far_ratio, mid_ratio=mid_ratio,
+                         near_rtol=near_rtol)
+
+
+def _form_factors(corners, corners_at, arrays_at, n, *, rule, far_ratio, mid_ratio, near_rtol):
+    """The classification and the rules of :func:`triangle_form_factors_with_error` over n pairs
+    given as ``corners`` (six mi.Vector3d), ``corners_at(index)`` (the same for a mi.UInt32
+    subset) and ``arrays_at(idx)`` (numpy (k, 3, 3) receiver and source corners of a subset)."""
+    import drjit as dr
+
+    f, err = np.zeros(n), np.zeros(n)
     classes = _classes_of(corners, far_ratio, mid_ratio)
     is_cut = np.zeros(n, bool)
     is_cut[classes.cut] = True
@@ -432,25 +507,25 @@ def triangle_form_factors_with_error(
         # Receivers in front of the source's plane: the rule on the whole receiver.
         idx = members[~is_cut[members]]
         if idx.size:
-            index = _index(idx)
-            picked = [dr.gather(type(c), c, index) for c in corners]
+            picked = corners_at(_index(idx))
             high, low = _rule_average(picked[:3], picked[3:], class_rule)
             f[idx], err[idx] = high, np.abs(high - low)
         # Receivers cut by the source's plane: the rule on the (one or two) pieces in front.
         idx = members[is_cut[members]]
         if idx.size:
-            pieces, owner, weights = _front_pieces(rv[idx], sv[idx])
-            source = sv[idx][owner]
+            rv_cut, sv_cut = arrays_at(idx)
+            pieces, owner, weights = _front_pieces(rv_cut, sv_cut)
+            source = sv_cut[owner]
             high, low = _rule_average(
-                [_vec(pieces[:, k]) for k in range(3)],
-                [_vec(source[:, k]) for k in range(3)],
+                _triangle_vecs(pieces),
+                _triangle_vecs(source),
                 class_rule,
             )
             f[idx] = np.bincount(owner, weights * high, minlength=idx.size)
             err[idx] = np.bincount(owner, np.abs(weights * (high - low)), minlength=idx.size)
 
     if classes.near.size:
-        f_near, err_near = _near_pairs(rv[classes.near], sv[classes.near], rule, near_rtol)
+        f_near, err_near = _near_pairs(*arrays_at(classes.near), rule, near_rtol)
         f[classes.near] = f_near
         err[classes.near] = err_near
     return np.clip(f, 0.0, 1.0), err
@@ -471,12 +546,12 @@ def _near_pairs(rv, sv, rule: TriangleRule, rtol: float) -> tuple[np.ndarray, np
     # Only the part of the receiver in front of the source's plane sees it (F_dA->s = 0 behind);
     # clipping there keeps the kink of the integrand out of the quadrature.
     pieces, owner, weights = _front_pieces(rv, sv)
-    sources = [_vec(sv[:, k]) for k in range(3)]
+    sources = _triangle_vecs(sv)
 
     def average(pair, triangles):
         index = _index(pair)
         source = [dr.gather(type(c), c, index) for c in sources]
-        return _rule_average([_vec(triangles[:, k]) for k in range(3)], source, rule)[0]
+        return _rule_average(_triangle_vecs(triangles), source, rule)[0]
 
     f, err = integrate_receiver(
         pieces, owner, weights, average, rv.shape[0], rtol=rtol, atol=NEAR_ATOL

@@ -189,7 +189,7 @@ class _Hierarchy:
         is then as sharp as the leaves, not as the link (on a fully exposed leaf, where the link's
         k and e_l are 1; a partly buried leaf keeps the link's H, k and e_l).
         """
-        from ..formfactor import triangle_form_factors
+        from ..formfactor import node_form_factors_with_error
         from ..segments import segment_arange
 
         t = self.tree
@@ -230,8 +230,8 @@ class _Hierarchy:
         step = 1 << 20
         for b in range(0, len(pl), step):  # batches of pairs, each one set of kernel launches
             e = min(len(pl), b + step)
-            F[b:e] = triangle_form_factors(self.nodes.vertices[pl[b:e]], self.nodes.vertices[links.source[pk[b:e]]],
-                                           near_rtol=LINK_NEAR_RTOL)
+            F[b:e] = node_form_factors_with_error(self.nodes.vertices, pl[b:e], links.source[pk[b:e]],
+                                                  near_rtol=LINK_NEAR_RTOL)[0]
         # exposure: the link's visibility already counts rays from buried points as blocked, so
         # its power goes to the exposed leaves, F_ls e_l k with k per link keeping the leaves'
         # own total sum A_l F_ls (k = 1 where nothing is buried)
@@ -248,12 +248,12 @@ class _Hierarchy:
             # exposure (from EXPOSURE_SAMPLES rays) divides out of Bx (measured: a sliver 1/64
             # exposed showed 1.58 instead of 2 in a furnace); it keeps the link's H and k
             partial = np.nonzero((Hl > 0) & (Hl < 1) & (F > 0) & (el >= 1.0))[0]
-            if partial.size:
-                Hp = visibility.pair_fraction(self.nodes.vertices[pl[partial]],
-                                              self.nodes.vertices[links.source[pk[partial]]], n_rays=n_rays,
-                                              stream_offset=stream_offset)
-                weight[partial] = F[partial] * Hp / links.form_factor[pk[partial]]
-                self.n_final_rays = int(partial.size) * n_rays
+            for b in range(0, partial.size, step):  # batches of pairs: their corners are 144 B each
+                idx = partial[b:b + step]
+                Hp = visibility.pair_fraction(self.nodes.vertices[pl[idx]], self.nodes.vertices[links.source[pk[idx]]],
+                                              n_rays=n_rays, stream_offset=stream_offset + b)
+                weight[idx] = F[idx] * Hp / links.form_factor[pk[idx]]
+            self.n_final_rays = int(partial.size) * n_rays
         self._final = {"key": (id(links), links.n_links, n), "flat": flat, "leaf": pl, "link": pk, "weight": weight}
         self._plan_key = None
         return int(len(pl))
@@ -825,9 +825,13 @@ def solve_hierarchical(
         settling = changed and rounds > 1 and n_refined <= SETTLED_SHARE * n_all_links()
         # ---- solve with the current links: loosely while refinement goes on (multigridding
         # only needs the light roughly in place to refine), to rtol once it has stopped
+        # (with a final gather to follow, the last round is loose too: the final gather's
+        # sweeps meet rtol, and converging the links' own solution first was measured to cost a
+        # third of the sweeps on the Cornell box's 15,488-leaf mesh)
         final_round = not changed or settling or budget_hit or passes >= max_refinements
+        tight = final_round and not final_gather
         t0 = time.perf_counter()
-        ok = solve_sweeps(rtol if final_round else max(rtol, INTERMEDIATE_RTOL))
+        ok = solve_sweeps(rtol if tight else max(rtol, INTERMEDIATE_RTOL))
         seconds["solve"] += time.perf_counter() - t0
         if not ok:
             break
@@ -846,12 +850,11 @@ def solve_hierarchical(
         n_final_pairs = h.final_gather(links, max_pairs=max_final_pairs,
                                        visibility=visibility, n_rays=n_rays, stream_offset=streams)
         seconds["final_gather"] = time.perf_counter() - t0
-        if n_final_pairs:
-            kept = status
-            t0 = time.perf_counter()
-            if solve_sweeps(rtol):
-                status = kept
-            seconds["solve"] += time.perf_counter() - t0
+        kept = status  # the sweeps to rtol: over the final gather (or the links alone, when it
+        t0 = time.perf_counter()  # made no pairs: every link already ends on leaves)
+        if solve_sweeps(rtol):
+            status = kept
+        seconds["solve"] += time.perf_counter() - t0
     bar.close()
     seconds["refine"] -= seconds["links"]
     seconds["solve"] -= seconds["closure"]
