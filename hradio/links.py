@@ -115,23 +115,19 @@ def _evaluate_batch(receiver, source, node_vertices, node_normals, visibility, *
 
     ``near_rtol`` loosens the adaptive quadrature of near pairs (the kernel's default when None);
     its error estimate goes into ``quadrature_error``, which the refinement oracle weighs."""
-    from .formfactor import node_form_factors_with_error, point_to_triangle
+    from .formfactor import node_form_factors_with_error
+    from .formfactor.kernels import node_child_form_factors
 
     receiver = np.asarray(receiver, dtype=np.int64)
     source = np.asarray(source, dtype=np.int64)
     n = len(receiver)
     if n == 0:
         return Links.empty()
-    rv = node_vertices[receiver]
-    sv = node_vertices[source]
+    # every kernel gathers the corners from the node arrays (no per-link corner arrays)
     F0, err = node_form_factors_with_error(node_vertices, receiver, source,
                                            **({} if near_rtol is None else {"near_rtol": near_rtol}))
-    pts = child_centroids(rv).reshape(-1, 3)
-    pf = point_to_triangle(pts, np.repeat(node_normals[receiver], 4, axis=0), np.repeat(sv, 4, axis=0)).reshape(n, 4)
+    pf, ps = node_child_form_factors(node_vertices, node_normals, receiver, source)
     spread = pf.max(axis=1) - pf.min(axis=1)
-    xr = rv.mean(axis=1)
-    ps = point_to_triangle(np.repeat(xr, 4, axis=0), np.repeat(node_normals[receiver], 4, axis=0),
-                           child_triangles(sv).reshape(-1, 3, 3)).reshape(n, 4)
     H = np.zeros(n, dtype=np.float32)
     nz = F0 > 0
     boost = np.zeros(n, dtype=bool)
@@ -141,8 +137,8 @@ def _evaluate_batch(receiver, source, node_vertices, node_normals, visibility, *
     for group, rays in ((nz & ~boost, n_rays), (nz & boost, PARTIAL_RAY_FACTOR * n_rays)):
         if group.any():  # pair k keeps stream stream_offset + k whatever its group
             idx = np.nonzero(group)[0]
-            H[idx] = visibility.pair_fraction(rv[idx], sv[idx], n_rays=rays, stream_offset=stream_offset,
-                                              streams=idx)
+            H[idx] = visibility.node_pair_fraction(node_vertices, receiver[idx], source[idx], n_rays=rays,
+                                                   stream_offset=stream_offset, streams=idx)
     return Links(receiver=receiver, source=source, form_factor=F0 * H, unoccluded=F0, visibility=H,
                  spread=spread, quadrature_error=np.asarray(err, dtype=np.float64),
                  child_weight=_normalised(pf), source_weight=_normalised(ps))

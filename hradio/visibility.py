@@ -133,7 +133,31 @@ class Visibility:
 
         rv = np.asarray(receiver_vertices, dtype=np.float32)
         sv = np.asarray(source_vertices, dtype=np.float32)
-        n = rv.shape[0]
+
+        def ends(s, e):
+            return (rv[s:e], None), (sv[s:e], None)
+
+        return self._fractions(ends, rv.shape[0], n_rays, stream_offset, streams)
+
+    def node_pair_fraction(self, node_vertices, receiver, source, *, n_rays: int = 4, stream_offset: int = 0,
+                           streams: np.ndarray | None = None):
+        """:meth:`pair_fraction` of the pairs ``node_vertices[receiver[k]]`` <-
+        ``node_vertices[source[k]]``, the same values bit for bit: the corners are gathered per
+        ray from one upload of ``node_vertices`` (m, 3, 3) instead of two arrays of pairs."""
+        import mitsuba as mi
+
+        V = np.ascontiguousarray(np.asarray(node_vertices, dtype=np.float32).reshape(-1))
+        flat = mi.Float(V)
+        receiver = np.asarray(receiver, dtype=np.uint32)
+        source = np.asarray(source, dtype=np.uint32)
+
+        def ends(s, e):
+            return ((flat, mi.UInt32(np.ascontiguousarray(receiver[s:e]))),
+                    (flat, mi.UInt32(np.ascontiguousarray(source[s:e]))))
+
+        return self._fractions(ends, receiver.shape[0], n_rays, stream_offset, streams)
+
+    def _fractions(self, ends, n, n_rays, stream_offset, streams):
         out = np.empty(n, dtype=np.float32)
         if n == 0:
             return out
@@ -141,24 +165,30 @@ class Visibility:
         for s in range(0, n, per):  # batches of pairs
             e = min(n, s + per)
             ids = np.arange(s, e, dtype=np.uint64) if streams is None else np.asarray(streams[s:e], dtype=np.uint64)
-            out[s:e] = self._pair_batch(rv[s:e], sv[s:e], n_rays, ids + np.uint64(stream_offset)).numpy()
+            out[s:e] = self._pair_batch(*ends(s, e), e - s, n_rays, ids + np.uint64(stream_offset)).numpy()
         self.rays_traced += n * n_rays
         return out
 
-    def _pair_batch(self, rv, sv, n_rays, pair_streams):
+    def _pair_batch(self, rend, send, k, n_rays, pair_streams):
+        """Visible fraction of k pairs; each end is (corners (k, 3, 3), None) or (flat node
+        corners, mi.UInt32 node of each pair)."""
         import drjit as dr
         import mitsuba as mi
 
-        k = rv.shape[0]
         pair = dr.arange(mi.UInt32, k)
         idx = dr.repeat(pair, n_rays)  # pair index of each ray: 0,0,..,1,1,..
         stream = dr.gather(mi.UInt64, mi.UInt64(np.ascontiguousarray(pair_streams, dtype=np.uint64)), idx)
         sub = dr.arange(mi.UInt32, k * n_rays) % n_rays
         rng = mi.PCG32(size=k * n_rays, initstate=mi.UInt64(self.seed) * 0x9E3779B97F4A7C15 + mi.UInt64(sub), initseq=stream)
 
-        def corners(v):  # flat upload of (k, 3, 3) corners, gathered per ray inside the kernel
-            flat = mi.Float(np.ascontiguousarray(v, dtype=np.float32).reshape(-1))
-            return [dr.gather(mi.Point3f, flat, idx * 3 + c) for c in range(3)]
+        def corners(end):  # flat corners, gathered per ray inside the kernel
+            v, node = end
+            if node is None:  # one upload of the (k, 3, 3) pairs' corners
+                flat = mi.Float(np.ascontiguousarray(v, dtype=np.float32).reshape(-1))
+                row = idx
+            else:  # the nodes' corners, uploaded once; row = the pair's node
+                flat, row = v, dr.gather(mi.UInt32, node, idx)
+            return [dr.gather(mi.Point3f, flat, row * 3 + c) for c in range(3)]
 
         # stratified points: ray k of a pair takes cell k of a gx x gy grid on the receiver's
         # unit square and cell pi(k) of a gy x gx grid on the source's, pi(k) = (k + shift) mod n
@@ -180,7 +210,7 @@ class Visibility:
         def normal(c):
             return dr.normalize(dr.cross(c[1] - c[0], c[2] - c[0]))
 
-        rc, sc = corners(rv), corners(sv)
+        rc, sc = corners(rend), corners(send)
         p = sample(rc, rng, sub, gx, gy)
         q = sample(sc, rng, sub_s, gy, gx)
         n_p, n_q = normal(rc), normal(sc)

@@ -509,3 +509,26 @@ def test_node_indexed_form_factors_equal_the_pair_arrays():
     assert np.array_equal(fa, fn) and np.array_equal(ea, en)
     with pytest.raises(ValueError, match="source indices"):
         node_form_factors_with_error(V, r[:3], np.array([0, 1, 300]))
+
+
+def test_node_child_form_factors_match_the_point_kernel():
+    """The links' one-level-down point form factors (hradio.links), gathered inside one kernel
+    from the node arrays, equal point_to_triangle at the receiver's child centroids
+    (hradio.links.child_centroids) and from its centroid to the source's midpoint children
+    (hradio.links.child_triangles), to rounding (measured 1.6e-14)."""
+    from hradio.formfactor import point_to_triangle
+    from hradio.formfactor.kernels import node_child_form_factors
+    from hradio.links import child_centroids, child_triangles
+
+    rng = np.random.default_rng(2)
+    V = rng.normal(size=(200, 3, 3))
+    N = np.cross(V[:, 1] - V[:, 0], V[:, 2] - V[:, 0])
+    N /= np.linalg.norm(N, axis=1)[:, None]
+    r, s = rng.integers(0, 200, 5000), rng.integers(0, 200, 5000)
+    at, to = node_child_form_factors(V, N, r, s)
+    nr = np.repeat(N[r], 4, axis=0)
+    pf = point_to_triangle(child_centroids(V[r]).reshape(-1, 3), nr, np.repeat(V[s], 4, axis=0)).reshape(-1, 4)
+    ps = point_to_triangle(np.repeat(V[r].mean(axis=1), 4, axis=0), nr, child_triangles(V[s]).reshape(-1, 3, 3))
+    assert 0.2 < (pf > 0).mean() < 0.8
+    np.testing.assert_allclose(at, pf, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(to, ps.reshape(-1, 4), rtol=0, atol=1e-12)

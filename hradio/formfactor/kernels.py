@@ -205,6 +205,54 @@ def point_to_triangle(points, normals, triangles) -> np.ndarray:
     return np.array(f.numpy(), dtype=np.float64)
 
 
+def node_child_form_factors(node_vertices, node_normals, receiver, source) -> tuple[np.ndarray, np.ndarray]:
+    """Point form factors of the pairs ``receiver[i]`` <- ``source[i]`` (indices into the node
+    triangles ``node_vertices`` (m, 3, 3) and their unit normals (m, 3)) one level down, as the
+    hierarchy's links need them (:mod:`hradio.links`):
+
+    - ``at_receiver_children`` (n, 4): F from the centroids of the receiver's four midpoint
+      children (barycentric (2/3, 1/6, 1/6) and permutations, then (1/3, 1/3, 1/3)), with the
+      receiver's normal, to the source triangle;
+    - ``to_source_children`` (n, 4): F from the receiver's centroid to the source's four
+      midpoint children (corner children at vertices 0, 1, 2, then the middle one).
+
+    :func:`point_to_triangle` of the same points and triangles to rounding; the corners are
+    gathered inside one kernel from the node arrays instead of (4n, 3, 3) arrays built in numpy.
+    """
+    import drjit as dr
+    import mitsuba as mi
+
+    V = _as_triangles(node_vertices, "node_vertices")
+    N = np.asarray(node_normals, dtype=np.float64).reshape(-1, 3)
+    receiver = np.asarray(receiver, dtype=np.int64).ravel()
+    source = np.asarray(source, dtype=np.int64).ravel()
+    n = receiver.shape[0]
+    if n == 0:
+        return np.zeros((0, 4)), np.zeros((0, 4))
+    Float, vec = _types()
+    flat = Float(_aligned(V.reshape(-1)))
+    flat_n = Float(_aligned(N.reshape(-1)))
+    ri, si = _index(receiver), _index(source)
+
+    def corners(e):
+        return [vec(*(dr.gather(Float, flat, e * 9 + (3 * k + c)) for c in range(3))) for k in range(3)]
+
+    r0, r1, r2 = corners(ri)
+    s0, s1, s2 = corners(si)
+    nr = dr.normalize(vec(*(dr.gather(Float, flat_n, ri * 3 + c) for c in range(3))))
+    cross_s = dr.cross(s1 - s0, s2 - s0)
+    a, b = 2.0 / 3.0, 1.0 / 6.0
+    points = [r0 * a + r1 * b + r2 * b, r0 * b + r1 * a + r2 * b, r0 * b + r1 * b + r2 * a, (r0 + r1 + r2) / 3.0]
+    at_children = [point_to_triangle_dr(x, nr, s0, s1, s2, cross_s) for x in points]
+    m01, m12, m20 = (s0 + s1) / 2, (s1 + s2) / 2, (s2 + s0) / 2
+    xr = (r0 + r1 + r2) / 3.0
+    to_children = [point_to_triangle_dr(xr, nr, c0, c1, c2, dr.cross(c1 - c0, c2 - c0))
+                   for c0, c1, c2 in ((s0, m01, m20), (m01, s1, m12), (m20, m12, s2), (m01, m12, m20))]
+    dr.eval(*at_children, *to_children)
+    return (np.stack([np.asarray(f.numpy(), dtype=np.float64) for f in at_children], axis=1),
+            np.stack([np.asarray(f.numpy(), dtype=np.float64) for f in to_children], axis=1))
+
+
 def _rule_kernel_unrolled(r0, r1, r2, s0, s1, s2, rule: TriangleRule):
     """The same integral with the rule unrolled: one lane per pair, every rule point traced
     in it (fewer memory reads per pair; faster for large batches, see _rule_kernel)."""

@@ -250,8 +250,8 @@ class _Hierarchy:
             partial = np.nonzero((Hl > 0) & (Hl < 1) & (F > 0) & (el >= 1.0))[0]
             for b in range(0, partial.size, step):  # batches of pairs: their corners are 144 B each
                 idx = partial[b:b + step]
-                Hp = visibility.pair_fraction(self.nodes.vertices[pl[idx]], self.nodes.vertices[links.source[pk[idx]]],
-                                              n_rays=n_rays, stream_offset=stream_offset + b)
+                Hp = visibility.node_pair_fraction(self.nodes.vertices, pl[idx], links.source[pk[idx]],
+                                                   n_rays=n_rays, stream_offset=stream_offset + b)
                 weight[idx] = F[idx] * Hp / links.form_factor[pk[idx]]
             self.n_final_rays = int(partial.size) * n_rays
         self._final = {"key": (id(links), links.n_links, n), "flat": flat, "leaf": pl, "link": pk, "weight": weight}
