@@ -44,6 +44,18 @@ discretisation error is not measured (a dense run is the finest oracle available
 meshes are nested in the reference's, which favours dense, and hierarchical leaves finer than the
 reference's elements are compared with the reference's coarser value, which penalises them.
 
+**Base-mesh series** (Cornell box; ``--mesh-sizes``, default 1000 4000 16000 64000, at
+``--mesh-eps``, default 1e-5): ``hradio.solve(scene, method="hierarchical", eps=mesh_eps,
+max_edge=max_edge_for_budget(scene, n))``, the leaves being the dense solver's own uniform mesh
+of about n elements (``max_edge``: the leaves set the resolution, eps the links' accuracy;
+Hanrahan et al.'s A_eps). Beside each, the dense run on the *same* mesh where it fits: its time,
+the speed-up (dense seconds / hierarchical seconds) and the hierarchical solution's errors
+against it (the same elements, so the error is the hierarchy's alone: links, visibility,
+quadrature). Exponents of links, final gather (leaf, link) pairs and seconds against leaves,
+fitted over the series. The summary line is the issue's target at 16k leaves: the speed-up on
+the largest mesh both ran, with the hierarchy's deviation from dense there beside dense's own
+change from the next coarser mesh (a measure of the discretisation error both share).
+
 **The modern hall** (``/work/shared/scenes/modern-hall/scene.xml``, read in place): without
 clustering the hierarchical solver first links every facing pair of its patches, k (k - 1) / 2
 pairs for k patches; above ``--max-initial-pairs`` (default 2e7) that is skipped with the reason
@@ -57,7 +69,7 @@ solves (the faster is used: the load of a shared machine changes during a run). 
 compiled by untimed warm-up solves (dense and hierarchical) of the unsubdivided box first.
 
 Run: ``python benchmarks/hierarchical.py [--scenes cornell hall] [--eps ...] [--max-dense 16000]
-[--quick]`` (the default takes 2 to 4 minutes on 2 cores, most of it in the dense runs).
+[--mesh-sizes ...] [--mesh-eps 1e-5] [--quick]`` (the default takes 2 to 4 minutes on 2 cores, most of it in the dense runs).
 """
 
 from __future__ import annotations
@@ -73,6 +85,9 @@ from dense import mitsuba_reference
 SCENES = {"cornell": CORNELL_BOX, "hall": MODERN_HALL}
 DEFAULT_EPS = [3e-4, 1e-4, 3e-5, 1e-5, 3e-6, 1e-6]
 QUICK_EPS = [3e-4, 1e-4]
+DEFAULT_MESH_SIZES = [1000, 4000, 16000, 64000]
+QUICK_MESH_SIZES = [500, 2000]
+DEFAULT_MESH_EPS = 1e-5
 #: Targets of the issue "Hierarchical radiosity".
 TARGET_EXPONENT = 1.2
 TARGET_SPEEDUP = 10.0
@@ -165,13 +180,86 @@ def measure_scene(name, path, args) -> dict:
     for eps in eps_list:  # refinement thresholds
         sol = hradio.solve(scene, method=method, eps=eps, clustering=clustering, progress=args.progress)
         hier.append((eps, sol, dense.at(sol.stats["n_elements"])))
+    meshed = []
+    if not clustering:  # the base-mesh series: the dense solver's meshes as leaves
+        from hradio.mesh import max_edge_for_budget
+
+        for n in args.mesh_sizes:
+            edge = max_edge_for_budget(scene, n)
+            sol = hradio.solve(scene, method=method, eps=args.mesh_eps, max_edge=edge, progress=args.progress)
+            meshed.append((n, sol, dense.at(n)))
     reference = dense.at(args.max_dense)
     if isinstance(reference, str) or reference is None:  # the finest dense run that did run instead
         runs = dense.solutions()
         reference = runs[-1] if runs else None
     return {"name": name, "header": header + f"\nmethod {method!r}, clustering {clustering}; "
                                              f"initial pairs k(k-1)/2 = {pairs:.3g}",
-            "method": method, "dense": dense, "hier": hier, "reference": reference}
+            "method": method, "dense": dense, "hier": hier, "meshed": meshed, "reference": reference}
+
+
+def report_meshed(m: dict, args, t_ref: float, err) -> list:
+    """Lines of the base-mesh series (module docstring)."""
+    meshed, reference, dense = m["meshed"], m["reference"], m["dense"]
+    if not meshed:
+        return []
+
+    def solved(d):
+        return d is not None and not isinstance(d, str)
+
+    def fmt(e):
+        return ["-", "-"] if e is None else [f"{e[0]:.4f}", f"{e[1]:.4f}"]
+
+    rows = []
+    for n, sol, same in meshed:
+        st, sec = sol.stats, sol.stats["seconds"]
+        t = sec["total"]
+        rows.append([
+            f"{n}", f"{st['n_elements']}", f"{st['n_links']}", f"{st['n_links'] / st['n_elements']:.1f}",
+            f"{st['n_final_gather_pairs']}", f"{sec['links']:.2f}", f"{sec['solve'] + sec['closure']:.2f}",
+            f"{sec['final_gather']:.2f}", f"{t:.2f}", f"{t / t_ref:.2f}", f"{st['refinement_passes']}/{st['iterations']}",
+            sol.status,
+            *([f"{same.n_elements}", f"{same.stats['seconds']['total']:.2f}",
+               f"{same.stats['seconds']['total'] / t:.1f}x"] if solved(same) else ["-", "-", "-"]),
+            *fmt(err(sol, same)), *fmt(err(sol, reference) if solved(reference) and reference is not same else None),
+        ])
+    lines = [f"\nhierarchical solver on the dense meshes (max_edge), {m['name']}, eps {args.mesh_eps:g} "
+             f"(ratios: hradio seconds / Mitsuba render {t_ref:.2f} s)"]
+    lines.append(format_table(
+        ["mesh n", "leaves", "links", "links/leaf", "final pairs", "eval links [s]", "sweeps [s]",
+         "final gather [s]", "total [s]", "total/Mitsuba", "passes/sweeps", "status", "dense elements",
+         "dense [s]", "speed-up", "rel vs same-mesh dense", "abs vs same-mesh dense", "rel vs ref", "abs vs ref"],
+        rows))
+    leaves = np.array([s.stats["n_elements"] for _, s, _ in meshed], float)
+    if len(set(leaves)) >= 2 and leaves.max() >= MIN_FIT_SPAN * leaves.min():
+        links = np.array([s.stats["n_links"] for _, s, _ in meshed], float)
+        pairs = np.array([max(s.stats["n_final_gather_pairs"], 1) for _, s, _ in meshed], float)
+        times = np.array([s.stats["seconds"]["total"] for _, s, _ in meshed], float)
+        p = fit_exponent(leaves, links)
+        lines.append(f"links ~ leaves^{p:.2f} (base meshes {int(leaves.min())}..{int(leaves.max())} leaves at eps "
+                     f"{args.mesh_eps:g}; target <= {TARGET_EXPONENT}: {'meets' if p <= TARGET_EXPONENT else 'MISSES'}); "
+                     f"final gather pairs ~ leaves^{fit_exponent(leaves, pairs):.2f}; "
+                     f"seconds ~ leaves^{fit_exponent(leaves, times):.2f}")
+    both = [(n, s, d) for n, s, d in meshed if solved(d)]
+    if both:
+        n, s, d = max(both, key=lambda r: r[1].stats["n_elements"])
+        t_h, t_d = s.stats["seconds"]["total"], d.stats["seconds"]["total"]
+        e = err(s, d)
+        coarser = [c for c in dense.solutions() if c.n_elements < d.n_elements and strictly_coarser(c, d)]
+        change = ""
+        if coarser:
+            c = coarser[-1]
+            ec = err(c, d)
+            change = (f"; dense's own change from its next coarser mesh ({c.n_elements} elements) to this one: "
+                      f"rel {ec[0]:.4f}, abs {ec[1]:.4f}")
+        at_target = s.stats["n_elements"] >= 0.9 * TARGET_LEAVES
+        speed = t_d / t_h
+        verdict = ("meets" if speed >= TARGET_SPEEDUP else "MISSES") if at_target else (
+            f"not measured at {TARGET_LEAVES} leaves")
+        lines.append(f"largest mesh both ran: {d.n_elements} elements, dense {t_d:.2f} s vs hierarchical "
+                     f"{t_h:.2f} s (eps {args.mesh_eps:g}): speed-up {speed:.1f}x (target >= {TARGET_SPEEDUP:g}x at "
+                     f"{TARGET_LEAVES} leaves: {verdict}); the hierarchy's deviation from dense on that mesh: rel "
+                     f"{e[0]:.4f}, abs {e[1]:.4f}{change}")
+    return lines
 
 
 def report_scene(m: dict, args, t_ref: float) -> list:
@@ -259,6 +347,7 @@ def report_scene(m: dict, args, t_ref: float) -> list:
     # elements with the reference agrees with it there by construction, so the dense side of the
     # comparison is the largest run strictly coarser than the reference on every patch.
     errs = [(err(s, reference), s) for _, s, _ in hier]
+    candidates = errs + [(err(s, reference), s) for _, s, _ in m.get("meshed", [])]  # both series
     others = [d for d in dense.solutions() if d is not reference and strictly_coarser(d, reference)]
     for k, metric in enumerate(["rel", "abs"]):  # the two error measures
         if not others:
@@ -266,17 +355,19 @@ def report_scene(m: dict, args, t_ref: float) -> list:
             break
         d = others[-1]
         e_d = err(d, reference)[k]
-        good = [(seconds(s), e[k], s) for e, s in errs if e[k] <= e_d]
+        good = [(seconds(s), e[k], s) for e, s in candidates if e[k] <= e_d]
         head = (f"equal accuracy ({metric} vs the {reference.n_elements}-element dense reference): dense "
                 f"{d.n_elements} elements (largest run strictly coarser than the reference) {metric} {e_d:.4f} "
                 f"in {seconds(d):.2f} s; ")
         if good:
             t_h, e_h, s = min(good, key=lambda g: g[0])
-            lines.append(head + f"fastest hierarchical run no worse: eps {s.stats['eps']:g}, "
+            base = s.options.get("max_edge")
+            lines.append(head + f"fastest hierarchical run no worse: eps {s.stats['eps']:g}"
+                                f"{'' if base is None else f', base mesh max_edge {base:.4g}'}, "
                                 f"{s.stats['n_elements']} leaves, {metric} {e_h:.4f} in {t_h:.2f} s: "
                                 f"speed-up {seconds(d) / t_h:.1f}x")
         else:
-            e_b, s_b = min(((e[k], s) for e, s in errs), key=lambda g: g[0])
+            e_b, s_b = min(((e[k], s) for e, s in candidates), key=lambda g: g[0])
             lines.append(head + f"NO hierarchical run is as accurate (best: eps {s_b.stats['eps']:g}, "
                                 f"{s_b.stats['n_elements']} leaves, {metric} {e_b:.4f} in {seconds(s_b):.2f} s)")
     e_f, s_f = errs[-1]
@@ -289,7 +380,7 @@ def report_scene(m: dict, args, t_ref: float) -> list:
         f"vs hierarchical eps {s_f.stats['eps']:g}, {s_f.stats['n_elements']} leaves, {seconds(s_f):.2f} s "
         f"(rel {e_f[0]:.4f}, abs {e_f[1]:.4f} vs reference): speed-up {speed:.1f}x "
         f"(target >= {TARGET_SPEEDUP:g}x at {TARGET_LEAVES} leaves: {verdict})")
-    return lines
+    return lines + report_meshed(m, args, t_ref, err)
 
 
 def main(argv=None):
@@ -304,14 +395,20 @@ def main(argv=None):
                     help="cluster (start from one link) above this many initial patch pairs (default 2e7)")
     ap.add_argument("--hall-eps", type=float, nargs="+", default=[3e-2, 1e-2],
                         help="eps values for the clustered modern hall (default 3e-2 1e-2; each takes minutes)")
+    ap.add_argument("--mesh-sizes", type=int, nargs="+", default=DEFAULT_MESH_SIZES,
+                    help="base meshes of about this many elements for the hierarchical solver (max_edge; "
+                         "default 1000 4000 16000 64000)")
+    ap.add_argument("--mesh-eps", type=float, default=DEFAULT_MESH_EPS,
+                    help="eps of the base-mesh series (default 1e-5)")
     ap.add_argument("--quick", action="store_true",
-                    help="eps 3e-4 1e-4, dense at most 2000 elements, reference render at 16 spp")
+                    help="eps 3e-4 1e-4, meshes 500 2000, dense at most 2000 elements, reference render at 16 spp")
     ap.add_argument("--spp", type=int, default=64, help="samples per pixel of the Mitsuba reference (default 64)")
     ap.add_argument("--resolution", type=int, default=256, help="Mitsuba reference image side (default 256)")
     ap.add_argument("--progress", action="store_true", help="show the solvers' progress bars")
     args = ap.parse_args(argv)
     if args.quick:
         args.eps, args.max_dense, args.spp = QUICK_EPS, min(args.max_dense, 2000), 16
+        args.mesh_sizes = QUICK_MESH_SIZES
 
     import drjit as dr
     import mitsuba as mi

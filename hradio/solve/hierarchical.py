@@ -34,7 +34,12 @@ with clustering (:mod:`hradio.solve.clustering`), the root cluster to itself.
    the sweeps run again. An element that gathers over links at several levels then keeps
    closure (sum_s F_ls = 1 in an enclosure) instead of inheriting its ancestors' averages; this
    is the final gather pass of hierarchical radiosity practice (Lischinski, Tampieri & Greenberg
-   1993 gather the converged links per pixel; here per leaf).
+   1993 gather the converged links per pixel; here per leaf). Where a link is partly visible,
+   each leaf also casts its own shadow rays to the link's source.
+
+With ``max_edge`` the element trees are first split uniformly to the dense solver's mesh (a base
+mesh): the leaves then set the resolution and ``eps`` only the links' accuracy, so the links no
+longer grow with the leaves (Hanrahan et al.'s minimum area A_eps plays this role).
 
 Python loops run over refinement passes, sweeps and tree levels only.
 """
