@@ -556,8 +556,10 @@ def solve_hierarchical(
         the refinement makes. The links are still placed hierarchically above the leaves, each at
         the coarsest pair of levels the oracle accepts, and the final gather gives every leaf
         its own form factor to each of its ancestors' sources: the leaf count sets the image's
-        resolution and ``eps`` the links' accuracy, so the links grow about linearly with the
-        leaves (Hanrahan et al. 1991, whose minimum area A_eps plays this role). A base mesh
+        resolution and ``eps`` the links' accuracy, so the links hardly grow with the leaves
+        (Cornell box at eps 1e-5: links ~ leaves^0.12 from 968 to 61,952 leaves; the final
+        gather's pairs ~ leaves^1.11; Hanrahan et al. 1991, whose minimum area A_eps plays this
+        role). A base mesh
         of more than ``memory_limit / BYTES_PER_BASE_LEAF`` leaves is refused with
         :class:`~hradio.errors.MemoryBudgetError` before anything is computed.
     rtol : float
