@@ -99,12 +99,11 @@ def solve_options(case: Case, method: str | None = None, **overrides) -> dict:
     from hradio.solve import SOLVE_METHODS
 
     options = dict(case.solve_options)
-    if method is not None and method != options.get("method"):
-        # the case's mesh is its own method's: the hierarchical solver makes its own leaves
-        # (its max_edge, a base mesh, is only used where the case asks for it per method)
-        options.pop("max_edge", None)
-        options["method"] = method
-    elif method is not None:
+    if method is not None:
+        if method != options.get("method"):
+            # the case's mesh is its own method's: the hierarchical solver makes its own leaves
+            # (its max_edge, a base mesh, is only used where the case asks for it per method)
+            options.pop("max_edge", None)
         options["method"] = method
     chosen = options.get("method")
     options.update(case.method_options.get(chosen, {}))

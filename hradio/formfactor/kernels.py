@@ -132,9 +132,18 @@ def _strided(rows: np.ndarray, m: int):
     import drjit as dr
     import mitsuba as mi
 
+    Float, _ = _types()
+    return _gathered(Float(_aligned(np.ascontiguousarray(rows).reshape(-1))), dr.arange(mi.UInt32, rows.shape[0]), m)
+
+
+def _gathered(flat, row, m: int):
+    """m mi.Vector3d from rows ``row`` (mi.UInt32) of ``flat``, an uploaded (rows, 3 m) float64
+    array: vector k from columns 3k .. 3k + 2. Lazy gathers, fused into the kernels that use
+    them (node arrays are uploaded once and read per pair this way)."""
+    import drjit as dr
+
     Float, vec = _types()
-    flat = Float(_aligned(np.ascontiguousarray(rows).reshape(-1)))
-    base = dr.arange(mi.UInt32, rows.shape[0]) * (3 * m)
+    base = row * (3 * m)
     return [vec(*(dr.gather(Float, flat, base + (3 * k + c)) for c in range(3))) for k in range(m)]
 
 
@@ -229,17 +238,12 @@ def node_child_form_factors(node_vertices, node_normals, receiver, source) -> tu
     n = receiver.shape[0]
     if n == 0:
         return np.zeros((0, 4)), np.zeros((0, 4))
-    Float, vec = _types()
+    Float, _ = _types()
     flat = Float(_aligned(V.reshape(-1)))
-    flat_n = Float(_aligned(N.reshape(-1)))
     ri, si = _index(receiver), _index(source)
-
-    def corners(e):
-        return [vec(*(dr.gather(Float, flat, e * 9 + (3 * k + c)) for c in range(3))) for k in range(3)]
-
-    r0, r1, r2 = corners(ri)
-    s0, s1, s2 = corners(si)
-    nr = dr.normalize(vec(*(dr.gather(Float, flat_n, ri * 3 + c) for c in range(3))))
+    r0, r1, r2 = _gathered(flat, ri, 3)
+    s0, s1, s2 = _gathered(flat, si, 3)
+    nr = dr.normalize(_gathered(Float(_aligned(N.reshape(-1))), ri, 1)[0])
     cross_s = dr.cross(s1 - s0, s2 - s0)
     a, b = 2.0 / 3.0, 1.0 / 6.0
     points = [r0 * a + r1 * b + r2 * b, r0 * b + r1 * a + r2 * b, r0 * b + r1 * b + r2 * a, (r0 + r1 + r2) / 3.0]
@@ -523,16 +527,12 @@ def node_form_factors_with_error(
     for name, a in (("receiver", receiver), ("source", source)):
         if a.size and (a.min() < 0 or a.max() >= m):
             raise ValueError(f"{name} indices must lie in [0, {m}) (rows of node_vertices)")
-    Float, vec = _types()
+    Float, _ = _types()
     flat = Float(_aligned(V.reshape(-1)))
     ends = (_index(receiver), _index(source))
 
     def corners_at(index=None):
-        out = []
-        for e in ends:
-            base = (e if index is None else dr.gather(mi.UInt32, e, index)) * 9
-            out += [vec(*(dr.gather(Float, flat, base + (3 * k + c)) for c in range(3))) for k in range(3)]
-        return out
+        return [v for e in ends for v in _gathered(flat, e if index is None else dr.gather(mi.UInt32, e, index), 3)]
 
     return _form_factors(corners_at(), corners_at, lambda idx: (V[receiver[idx]], V[source[idx]]),
                          receiver.shape[0], rule=rule, far_ratio=far_ratio, mid_ratio=mid_ratio,

@@ -686,8 +686,8 @@ def solve_hierarchical(
         n_initial = links.n_links
     streams = 2 * n_initial
     seconds["initial_links"] = time.perf_counter() - t_start
-    roots = slice(0, h.patches.n_patches)  # (the base mesh has added inner nodes and leaves)
-    total_power = float((h.nodes.emission[roots] * h.nodes.areas[roots, None]).sum(axis=0).max())
+    patch_rows = slice(0, h.patches.n_patches)  # the roots (a base mesh adds nodes below them)
+    total_power = float((h.nodes.emission[patch_rows] * h.nodes.areas[patch_rows, None]).sum(axis=0).max())
     budget_hit = False
 
     # Hidden links: links the oracle kept although all their shadow rays were blocked (F = 0).
