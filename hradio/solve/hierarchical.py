@@ -331,8 +331,9 @@ class _Hierarchy:
         Bx = self.Bx if Bx is None else Bx
         H = np.zeros((n, 3))
         src_link, src_node, src_coef, target, link, weight = self._gather_plan(links)
+        BxT = np.ascontiguousarray(Bx.T)  # one channel's column contiguous
         for c in range(3):  # colour channels
-            S = np.bincount(src_link, weights=src_coef * Bx[src_node, c], minlength=links.n_links)
+            S = np.bincount(src_link, weights=src_coef * BxT[c][src_node], minlength=links.n_links)
             contrib = links.form_factor * S
             H[:, c] += np.bincount(target, weights=weight * contrib[link], minlength=n)
         return self.push(H)
@@ -832,13 +833,15 @@ def solve_hierarchical(
         settling = changed and rounds > 1 and n_refined <= SETTLED_SHARE * n_all_links()
         # ---- solve with the current links: loosely while refinement goes on (multigridding
         # only needs the light roughly in place to refine), to rtol once it has stopped
-        # (with a final gather to follow, the last round is loose too: the final gather's
-        # sweeps meet rtol, and converging the links' own solution first was measured to cost a
-        # third of the sweeps on the Cornell box's 15,488-leaf mesh)
+        # (with a final gather to follow, the last round does not sweep at all: the final
+        # gather's sweeps meet rtol, and converging the links' own solution first was measured
+        # to cost a third of the sweeps on the Cornell box's 15,488-leaf mesh)
         final_round = not changed or settling or budget_hit or passes >= max_refinements
-        tight = final_round and not final_gather
         t0 = time.perf_counter()
-        ok = solve_sweeps(rtol if tight else max(rtol, INTERMEDIATE_RTOL))
+        if final_round and final_gather:
+            ok = True
+        else:
+            ok = solve_sweeps(rtol if final_round else max(rtol, INTERMEDIATE_RTOL))
         seconds["solve"] += time.perf_counter() - t0
         if not ok:
             break
