@@ -229,7 +229,6 @@ def node_child_form_factors(node_vertices, node_normals, receiver, source) -> tu
     gathered inside one kernel from the node arrays instead of (4n, 3, 3) arrays built in numpy.
     """
     import drjit as dr
-    import mitsuba as mi
 
     V = _as_triangles(node_vertices, "node_vertices")
     N = np.asarray(node_normals, dtype=np.float64).reshape(-1, 3)

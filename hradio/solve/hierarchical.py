@@ -69,7 +69,8 @@ MIN_AREA_FRACTION = 1e-5
 LINK_NEAR_RTOL = 1e-3
 #: Scenes with more patches than this are clustered by default.
 CLUSTER_MIN_PATCHES = 512
-#: Stopping tolerance of the sweeps between refinement rounds (the last round meets ``rtol``).
+#: Stopping tolerance of the sweeps between refinement rounds (``rtol`` is met by the last round,
+#: or with a final gather by the sweeps after it).
 INTERMEDIATE_RTOL = 1e-3
 #: Multigridding ends when a refinement round refines fewer than this share of the links: the
 #: radiosity then hardly moves any more, and further rounds only nudge a few links that sit at
