@@ -248,29 +248,35 @@ def test_base_mesh_links_do_not_grow_with_the_leaves():
     assert a.stats["n_final_gather_pairs"] < b.stats["n_final_gather_pairs"] < 6 * a.stats["n_final_gather_pairs"]
 
 
-def _direct_irradiance(points, n=64):
+def _direct_irradiance(points, n=64, blocked=True):
     """Irradiance [W/m^2] at floor points of scenes/occluder.xml (normal +y) straight from its
-    0.5 x 0.5 light (B = 10 W/m^2, y = 2, facing down) past the 1 x 1 blocker (y = 1): midpoint
-    rule on an n x n grid of the light; a light point l is hidden from x when (x + l) / 2 lies in
-    the blocker (the scene's header). The light and the blocker are black, the floor sees nothing
-    else, so B = 0.5 H on the floor exactly."""
+    0.5 x 0.5 light (B = 10 W/m^2, y = 2, facing down) past the 1 x 1 blocker (y = 1; with
+    ``blocked=False`` without it): midpoint rule on an n x n grid of the light; a light point l is
+    hidden from x when (x + l) / 2 lies in the blocker (the scene's header). The light and the
+    blocker are black, the floor sees nothing else, so B = 0.5 H on the floor exactly."""
     g = (np.arange(n) + 0.5) / n * 0.5 - 0.25
     lx, lz = (a.ravel() for a in np.meshgrid(g, g, indexing="ij"))
     px, pz = points[:, 0:1], points[:, 2:3]
     r2 = (lx - px) ** 2 + (lz - pz) ** 2 + 4.0
-    hidden = (np.abs(px + lx) <= 1.0) & (np.abs(pz + lz) <= 1.0)
+    hidden = (np.abs(px + lx) <= 1.0) & (np.abs(pz + lz) <= 1.0) & blocked
     return 10.0 * np.sum(4.0 / (np.pi * r2**2) * ~hidden, axis=1) * 0.25 / n**2
 
 
-def test_final_gather_shadows_are_as_sharp_as_the_leaves():
+@pytest.mark.parametrize("seed", [0, 1])
+def test_final_gather_shadows_are_as_sharp_as_the_leaves(seed):
     """scenes/occluder.xml on a base mesh of 0.125 (8320 leaves) at eps 1e-4, whose links are
     mostly coarser than the leaves: where a link is partly visible each leaf casts its own shadow
     rays in the final gather, so the penumbra follows the leaves. Strip |z| < 0.35 across the
-    penumbra (0.75 < x < 1.25), bins 0.125 wide: the area means of B against the exact direct
-    light (_direct_irradiance at 15 points per leaf) are within 6.2% (measured; with the links'
-    own visible fraction inherited instead: 15%). Limit 8%."""
+    penumbra (0.75 < x < 1.25), bins 0.125 wide: the error of each bin's area mean of B against
+    the exact direct light (_direct_irradiance at 15 points per leaf), as a fraction of the light
+    the bin would get without the blocker (the scale of the transfers eps controls), is at most
+    3.5% (seed 0) and 1.7% (seed 1), at most 5.2% over seeds 0-7; with the links' own visible
+    fraction inherited instead 10.1% and 7.1% (7.1-10.1% over seeds 0-7: the inner penumbra
+    comes out 7-10% too bright, its middle 5-8% too dark). Measured December 2026; limit 6%.
+    (The bins' error relative to the exact light itself is noisy where the penumbra is darkest:
+    -12% to +5% over seeds 0-7, with the rays or without.)"""
     scene = hradio.load_scene(SCENES / "occluder.xml")
-    h = hradio.solve(scene, method="hierarchical", eps=1e-4, max_edge=0.125, rtol=1e-9)
+    h = hradio.solve(scene, method="hierarchical", eps=1e-4, max_edge=0.125, rtol=1e-9, seed=seed)
     assert h.stats["n_final_gather_rays"] > 0
     floor = h.element_shape == h.shape_names.index("floor")
     V, B, A = h.element_vertices[floor], h.radiosity[floor, 0], h.element_areas[floor]
@@ -279,9 +285,11 @@ def test_final_gather_shadows_are_as_sharp_as_the_leaves():
     w = np.stack([1 - u.sum(1), u[:, 0], u[:, 1]], 1)
     for lo in (0.75, 0.875, 1.0, 1.125):
         sel = np.nonzero((np.abs(c[:, 2]) < 0.35) & (np.abs(c[:, 0]) >= lo) & (np.abs(c[:, 0]) < lo + 0.125))[0]
-        exact = 0.5 * _direct_irradiance(np.einsum("kj,njd->nkd", w, V[sel]).reshape(-1, 3)).reshape(len(sel), -1)
-        mean, mean_exact = np.sum(A[sel] * B[sel]), np.sum(A[sel] * exact.mean(axis=1))
-        assert abs(mean / mean_exact - 1.0) < 0.08, (lo, mean / mean_exact)
+        points = np.einsum("kj,njd->nkd", w, V[sel]).reshape(-1, 3)
+        exact = 0.5 * _direct_irradiance(points).reshape(len(sel), -1).mean(axis=1)
+        free = 0.5 * _direct_irradiance(points, blocked=False).reshape(len(sel), -1).mean(axis=1)
+        error = (np.sum(A[sel] * B[sel]) - np.sum(A[sel] * exact)) / np.sum(A[sel] * free)
+        assert abs(error) < 0.06, (lo, error)
 
 
 def test_base_mesh_furnace_and_memory_refusal():

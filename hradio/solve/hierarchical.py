@@ -201,10 +201,10 @@ class _Hierarchy:
         t = self.tree
         n = t.n_nodes
         leaf = t.first_child < 0
+        levels = self._levels()
         count = leaf.astype(np.int64)  # leaves below each node
-        for L in range(t.max_level, 0, -1):  # bottom-up over levels
-            idx = np.nonzero(t.level == L)[0]
-            np.add.at(count, t.parent[idx], count[idx])
+        for idx in levels[:0:-1]:  # bottom-up over levels
+            count += np.bincount(t.parent[idx], weights=count[idx], minlength=n).astype(np.int64)
         r = links.receiver
         inner = np.nonzero(~leaf[r])[0]
         order = inner[np.argsort(count[r[inner]], kind="stable")]
@@ -215,23 +215,31 @@ class _Hierarchy:
         if not flat.any():
             return 0
         fl = np.nonzero(flat)[0]
-        by_rcv = fl[np.argsort(r[fl], kind="stable")]
+        by_rcv = fl[np.argsort(r[fl], kind="stable")]  # the flattened links, grouped by receiver
         per = np.bincount(r[fl], minlength=n)
         first = np.cumsum(per) - per
+        # The pairs leaf-major (every leaf's pairs contiguous, its root's links first): the
+        # sweeps then sum each leaf's pairs as one segment. above[v] = pairs on v's strict
+        # ancestors, top-down; a leaf's pairs of ancestor a start at offset[leaf] + above[a].
+        above = np.zeros(n, dtype=np.int64)
+        for idx in levels[1:]:
+            par = t.parent[idx]
+            above[idx] = above[par] + per[par]
         leaves = np.nonzero(leaf)[0]
-        parts_leaf, parts_link = [], []
+        n_pairs = above[leaves]
+        offset = np.cumsum(n_pairs) - n_pairs
+        pk = np.empty(int(n_pairs.sum()), dtype=np.int64)
         node = t.parent[leaves]
         while True:  # walk up: one ancestor level per step
-            up = node >= 0
-            if not up.any():
+            up = np.nonzero(node >= 0)[0]
+            if not up.size:
                 break
-            lv, a = leaves[up], node[up]
+            a = node[up]
             k = per[a]
-            parts_leaf.append(np.repeat(lv, k))
-            parts_link.append(by_rcv[np.repeat(first[a], k) + segment_arange(k)])
-            node = np.where(up, t.parent[np.maximum(node, 0)], -1)
-        pl = np.concatenate(parts_leaf)
-        pk = np.concatenate(parts_link)
+            within = segment_arange(k)
+            pk[np.repeat(offset[up] + above[a], k) + within] = by_rcv[np.repeat(first[a], k) + within]
+            node[up] = t.parent[a]
+        pl = np.repeat(leaves, n_pairs)
         F = np.empty(len(pl))
         step = 1 << 20
         for b in range(0, len(pl), step):  # batches of pairs, each one set of kernel launches
@@ -241,12 +249,12 @@ class _Hierarchy:
         # exposure: the link's visibility already counts rays from buried points as blocked, so
         # its power goes to the exposed leaves, F_ls e_l k with k per link keeping the leaves'
         # own total sum A_l F_ls (k = 1 where nothing is buried)
-        A = self.nodes.areas[pl]
-        el = self.exposure[pl]
+        A = np.repeat(self.nodes.areas[leaves], n_pairs)
+        el = np.repeat(self.exposure[leaves], n_pairs)
         total = np.bincount(pk, weights=A * F, minlength=links.n_links)
         exposed = np.bincount(pk, weights=A * F * el, minlength=links.n_links)
         k = np.where(exposed > 0, total / np.where(exposed > 0, exposed, 1.0), 0.0)
-        weight = F * el * k[pk] / links.unoccluded[pk]  # the sweep multiplies by F_l S_l = F0_l H_l S_l
+        weight = F * el * (k / np.where(links.unoccluded > 0, links.unoccluded, 1.0))[pk]  # the sweep multiplies by F_l S_l = F0_l H_l S_l
         self.n_final_rays = 0
         if visibility is not None and n_rays > 0:
             Hl = links.visibility[pk]
@@ -260,7 +268,9 @@ class _Hierarchy:
                                                    n_rays=n_rays, stream_offset=stream_offset + b)
                 weight[idx] = F[idx] * Hp / links.form_factor[pk[idx]]
             self.n_final_rays = int(partial.size) * n_rays
-        self._final = {"key": (id(links), links.n_links, n), "flat": flat, "leaf": pl, "link": pk, "weight": weight}
+        some = n_pairs > 0
+        self._final = {"key": (id(links), links.n_links, n), "flat": flat, "leaves": leaves[some],
+                       "starts": offset[some], "link": pk, "weight": weight}
         self._plan_key = None
         return int(len(pl))
 
@@ -315,28 +325,29 @@ class _Hierarchy:
         target = [r[own], kids.ravel()[keep]]
         link = [own, np.repeat(inner, 4)[keep]]
         weight = [np.ones(len(own)), delta[keep]]
-        if final is not None:
-            target.append(final["leaf"])
-            link.append(final["link"])
-            weight.append(final["weight"])
         target, link, weight = np.concatenate(target), np.concatenate(link), np.concatenate(weight)
         self._plan_key = key
-        self._plan = (src_link, src_node, src_coef, target, link, weight)
+        self._plan = (src_link, src_node, src_coef, target, link, weight, final)
         return self._plan
 
     def irradiance(self, links: Links, Bx: np.ndarray | None = None):
-        """Gather + push: the irradiance H (n_nodes, 3) [W/m^2, area mean] every node receives
-        over the element ``links`` from the exposed radiosity ``Bx`` (default the current one),
+        """Gather + push: the irradiance H (n_nodes, C) [W/m^2, area mean] every node receives
+        over the element ``links`` from the exposed radiosity ``Bx`` (n_nodes, C) (default the
+        current one, C = 3 colour channels; any C: the sweeps add the closure probe's column),
         plus what its ancestors received."""
         n = self.tree.n_nodes
         Bx = self.Bx if Bx is None else Bx
-        H = np.zeros((n, 3))
-        src_link, src_node, src_coef, target, link, weight = self._gather_plan(links)
+        H = np.zeros((n, Bx.shape[1]))
+        src_link, src_node, src_coef, target, link, weight, final = self._gather_plan(links)
         BxT = np.ascontiguousarray(Bx.T)  # one channel's column contiguous
-        for c in range(3):  # colour channels
+        for c in range(Bx.shape[1]):  # colour channels (and probe columns)
             S = np.bincount(src_link, weights=src_coef * BxT[c][src_node], minlength=links.n_links)
             contrib = links.form_factor * S
             H[:, c] += np.bincount(target, weights=weight * contrib[link], minlength=n)
+            if final is not None:  # the final gather's pairs, leaf-major: one segment sum per leaf
+                g = contrib[final["link"]]
+                g *= final["weight"]
+                H[final["leaves"], c] += np.add.reduceat(g, final["starts"])
         return self.push(H)
 
     def push(self, H):
@@ -408,13 +419,26 @@ class _Hierarchy:
                 "n_closure_capped": int((G > 1.0).sum()), "n_closure_raised": int(((cc > 1.0) & (Gc > 0)).sum()),
                 "n_gain_capped": int(over.sum()), "enclosed_area": float(A[enclosed].sum() / A.sum()) if G.size else 0.0}
 
-    def sweep(self, links: Links, extra: np.ndarray | None = None):
+    def sweep(self, links: Links, extra: np.ndarray | None = None, probe=None):
         """One Jacobi sweep of gather + push: returns the new (B, Bx) (n_nodes, 3) with the leaf
         rows set; :meth:`pull` fills the inner nodes (the caller may mix the leaves first).
-        ``extra``: irradiance (n_nodes, 3) gathered elsewhere (cluster links; pushed in place)."""
+        ``extra``: irradiance (n_nodes, 3) gathered elsewhere (cluster links; pushed in place).
+        ``probe``: (Bx1, H_cluster) of the furnace probe (:meth:`uniform_state`'s exposed
+        radiosity and what the cluster links gather from it, or None): the element links gather
+        it as a fourth column of this sweep's own gather (a third of a gather instead of a whole
+        one), :meth:`set_closure` then sets the closure this sweep already uses; its figures
+        are left in ``closure_stats``."""
         t = self.tree
         n = t.n_nodes
-        H = self.irradiance(links)
+        if probe is None:
+            H = self.irradiance(links)
+        else:
+            Bx1, H_cluster = probe
+            H = self.irradiance(links, Bx=np.concatenate([self.Bx, Bx1[:, :1]], axis=1))
+            # a uniform Bx1 has equal channels, so one column is the probe's (set_closure takes
+            # the max over channels)
+            self.closure_stats = self.set_closure(H[:, 3:], H_cluster)
+            H = H[:, :3]
         leaf = t.first_child < 0
         closure = self.closure if self.closure is not None and self.closure.shape[1] == n else None
         if closure is not None:
@@ -719,11 +743,12 @@ def solve_hierarchical(
 
     def solve_sweeps(tol):
         nonlocal iterations, status
-        if closure:  # the furnace probe of the current links (one gather)
+        probe = None
+        if closure:  # the furnace probe of the current links (a column of the first sweep)
             t1 = time.perf_counter()
             B1, Bx1 = h.uniform_state()
             Hc = cluster_gather(B1, Bx1)
-            closure_stats.update(h.set_closure(h.irradiance(links, Bx=Bx1), None if Hc is None else h.push(Hc)))
+            probe = (Bx1, None if Hc is None else h.push(Hc))
             seconds["closure"] += time.perf_counter() - t1
         leaf = h.tree.first_child < 0
         nl = int(leaf.sum())
@@ -732,7 +757,10 @@ def solve_hierarchical(
             E_leaf = h.nodes.emission[leaf]
             mixer = Anderson(lower=np.concatenate([E_leaf, E_leaf]).ravel())
         while iterations < max_iterations:  # solver sweeps
-            B, Bx = h.sweep(links, cluster_gather(h.B, h.Bx))
+            B, Bx = h.sweep(links, cluster_gather(h.B, h.Bx), probe)
+            if probe is not None:
+                closure_stats.update(h.closure_stats)
+                probe = None
             res = relative_change(B[leaf], h.B[leaf])
             iterations += 1
             residuals.append(res)
