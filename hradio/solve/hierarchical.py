@@ -279,8 +279,8 @@ class _Hierarchy:
 
         S_l, the radiosity link l transports: the exposed radiosity Bx of its source s, or where
         s has children, sum_k a_lk Bx[s_k] with a_lk proportional to the link's source weights
-        times the children's exposures (:class:`~hradio.links.Links`); given as (link, node,
-        coefficient) entries.
+        times the children's exposures (:class:`~hradio.links.Links`); given as (links, their
+        source) and (links, their sources' four children, a) arrays.
         Receivers: every link adds c_l to its receiver r. Where r has children, child k also gets
         (w_lk - pw_k) c_l, w_lk = 4 cw_lk e_k / sum_j cw_lj e_j from the link's child weights
         cw and the children's exposures e, pw_k the child's push weight: with the push that
@@ -298,15 +298,18 @@ class _Hierarchy:
         skids = fs[inner_s, None] + np.arange(4)
         es = self.exposure[skids]
         a = self._slots(s[inner_s], links.source_weight[inner_s]) * es
-        total = a.sum(axis=1, keepdims=True)
-        fallback = es.sum(axis=1, keepdims=True)
-        a = np.where(total > 0, a / np.where(total > 0, total, 1.0), es / np.where(fallback > 0, fallback, 1.0))
-        use = (total[:, 0] > 0) | (fallback[:, 0] > 0)
+        total = a.sum(axis=1)
+        fallback = es.sum(axis=1)
+        by_weight = total > 0
+        a[by_weight] /= total[by_weight, None]
+        # no weight on an exposed child: the children's exposures share it
+        by_exposure = ~by_weight & (fallback > 0)
+        a[by_exposure] = es[by_exposure] / fallback[by_exposure, None]
+        use = by_weight | by_exposure
         leaf_like = np.ones(n_l, dtype=bool)
         leaf_like[inner_s[use]] = False
-        src_link = np.concatenate([np.nonzero(leaf_like)[0], np.repeat(inner_s[use], 4)])
-        src_node = np.concatenate([s[leaf_like], skids[use].ravel()])
-        src_coef = np.concatenate([np.ones(int(leaf_like.sum())), a[use].ravel()])
+        own_src = np.nonzero(leaf_like)[0]
+        sources = (own_src, s[own_src], inner_s[use], skids[use], a[use])
         # receivers
         r = links.receiver
         fc = fc_all[r]
@@ -327,7 +330,7 @@ class _Hierarchy:
         weight = [np.ones(len(own)), delta[keep]]
         target, link, weight = np.concatenate(target), np.concatenate(link), np.concatenate(weight)
         self._plan_key = key
-        self._plan = (src_link, src_node, src_coef, target, link, weight, final)
+        self._plan = (sources, target, link, weight, final)
         return self._plan
 
     def irradiance(self, links: Links, Bx: np.ndarray | None = None):
@@ -338,10 +341,13 @@ class _Hierarchy:
         n = self.tree.n_nodes
         Bx = self.Bx if Bx is None else Bx
         H = np.zeros((n, Bx.shape[1]))
-        src_link, src_node, src_coef, target, link, weight, final = self._gather_plan(links)
+        (own, own_node, by_kids, kids, a), target, link, weight, final = self._gather_plan(links)
         BxT = np.ascontiguousarray(Bx.T)  # one channel's column contiguous
+        S = np.zeros(links.n_links)
         for c in range(Bx.shape[1]):  # colour channels (and probe columns)
-            S = np.bincount(src_link, weights=src_coef * BxT[c][src_node], minlength=links.n_links)
+            Bc = BxT[c]
+            S[own] = Bc[own_node]
+            S[by_kids] = np.einsum("ij,ij->i", a, Bc[kids])
             contrib = links.form_factor * S
             H[:, c] += np.bincount(target, weights=weight * contrib[link], minlength=n)
             if final is not None:  # the final gather's pairs, leaf-major: one segment sum per leaf
@@ -358,8 +364,16 @@ class _Hierarchy:
         return H
 
     def _levels(self):
+        """Nodes of each level, root level first (cached until the tree grows)."""
         t = self.tree
-        return [np.nonzero(t.level == L)[0] for L in range(t.max_level + 1)]
+        if getattr(self, "_levels_key", None) != t.n_nodes:
+            self._levels_key = t.n_nodes
+            self._levels_cache = [np.nonzero(t.level == L)[0] for L in range(t.max_level + 1)]
+            # per level, its nodes that have children and those children (m, 4): a node's four
+            # children are the consecutive first_child + 0..3
+            parents = [idx[t.first_child[idx] >= 0] for idx in self._levels_cache]
+            self._families = [(p, t.first_child[p, None] + np.arange(4)) for p in parents]
+        return self._levels_cache
 
     def uniform_state(self):
         """(B, Bx) of the furnace probe: every leaf's exposed radiosity 1 (its area mean is its
@@ -460,8 +474,7 @@ class _Hierarchy:
         leaves: the area mean and the exposed mean; with ``spread`` also set each node's
         ``spread`` (max - min of its exposed leaves' Bx). Returns (B, Bx)."""
         t = self.tree
-        n = t.n_nodes
-        levels = self._levels()
+        self._levels()
         leaf = t.first_child < 0
         e = self.exposure
         seen = leaf & (e > 0)  # the spread of what a source shows: its exposed leaves
@@ -469,17 +482,16 @@ class _Hierarchy:
         hi = np.where(seen[:, None], Bx, -np.inf)
         A = self.nodes.areas
         W = np.where(leaf, A * e, 0.0)  # exposed area of each node's leaves
-        for L in range(len(levels) - 1, 0, -1):  # pull: the children of level L-1's nodes are done
-            idx = levels[L]
-            par = t.parent[idx]
-            up = np.unique(par)
-            W[up] = np.bincount(par, weights=W[idx], minlength=n)[up]
-            for c in range(3):
-                B[up, c] = np.bincount(par, weights=A[idx] * B[idx, c], minlength=n)[up] / np.where(A[up] > 0, A[up], 1.0)
-                sx = np.bincount(par, weights=W[idx] * Bx[idx, c], minlength=n)[up]
-                Bx[up, c] = np.where(W[up] > 0, sx / np.where(W[up] > 0, W[up], 1.0), B[up, c])
-            np.minimum.at(lo, par, lo[idx])
-            np.maximum.at(hi, par, hi[idx])
+        for up, kids in reversed(self._families):  # pull: the deepest parents first
+            if not up.size:
+                continue
+            Ak, Wk = A[kids][..., None], W[kids]
+            W[up] = Wk.sum(axis=1)
+            B[up] = (Ak * B[kids]).sum(axis=1) / np.where(A[up] > 0, A[up], 1.0)[:, None]
+            Wu = W[up][:, None]
+            Bx[up] = np.where(Wu > 0, (Wk[..., None] * Bx[kids]).sum(axis=1) / np.where(Wu > 0, Wu, 1.0), B[up])
+            lo[up] = lo[kids].min(axis=1)
+            hi[up] = hi[kids].max(axis=1)
         if spread:
             self.spread = np.where(np.isfinite(hi - lo), hi - lo, 0.0)
         return B, Bx
