@@ -248,20 +248,32 @@ class _Hierarchy:
                                                   near_rtol=LINK_NEAR_RTOL)[0]
         # exposure: the link's visibility already counts rays from buried points as blocked, so
         # its power goes to the exposed leaves, F_ls e_l k with k per link keeping the leaves'
-        # own total sum A_l F_ls (k = 1 where nothing is buried)
-        A = np.repeat(self.nodes.areas[leaves], n_pairs)
-        el = np.repeat(self.exposure[leaves], n_pairs)
-        total = np.bincount(pk, weights=A * F, minlength=links.n_links)
-        exposed = np.bincount(pk, weights=A * F * el, minlength=links.n_links)
-        k = np.where(exposed > 0, total / np.where(exposed > 0, exposed, 1.0), 0.0)
-        weight = F * el * (k / np.where(links.unoccluded > 0, links.unoccluded, 1.0))[pk]  # the sweep multiplies by F_l S_l = F0_l H_l S_l
+        # own total sum A_l F_ls: k = T / (T - D), T = sum A_l F_ls over the link's pairs and
+        # D = sum A_l F_ls (1 - e_l) over those on partly buried leaves (k = 1 where D = 0)
+        el_leaf = self.exposure[leaves]
+        buried = np.nonzero(el_leaf < 1.0)[0]
+        bp = np.repeat(offset[buried], n_pairs[buried]) + segment_arange(n_pairs[buried])  # their pairs
+        el_b = np.repeat(el_leaf[buried], n_pairs[buried])
+        AF_b = np.repeat(self.nodes.areas[leaves[buried]], n_pairs[buried]) * F[bp]
+        D = np.bincount(pk[bp], weights=AF_b * (1.0 - el_b), minlength=links.n_links)
+        short = D > 0
+        sp = np.nonzero(short[pk])[0]  # the pairs of links that lose some of their power
+        T = np.bincount(pk[sp], weights=self.nodes.areas[pl[sp]] * F[sp], minlength=links.n_links)
+        exposed = T - D
+        k = np.ones(links.n_links)
+        k[short] = np.where(exposed[short] > 0, T[short] / np.where(exposed[short] > 0, exposed[short], 1.0), 0.0)
+        # the sweep multiplies by F_l S_l = F0_l H_l S_l
+        weight = F * (k / np.where(links.unoccluded > 0, links.unoccluded, 1.0))[pk]
+        weight[bp] *= el_b
         self.n_final_rays = 0
         if visibility is not None and n_rays > 0:
-            Hl = links.visibility[pk]
+            Hl = links.visibility
             # not on a partly buried leaf: its few rays would misjudge the buried share that its
             # exposure (from EXPOSURE_SAMPLES rays) divides out of Bx (measured: a sliver 1/64
             # exposed showed 1.58 instead of 2 in a furnace); it keeps the link's H and k
-            partial = np.nonzero((Hl > 0) & (Hl < 1) & (F > 0) & (el >= 1.0))[0]
+            open_leaf = np.zeros(n, dtype=bool)
+            open_leaf[leaves] = el_leaf >= 1.0
+            partial = np.nonzero(((Hl > 0) & (Hl < 1))[pk] & (F > 0) & open_leaf[pl])[0]
             for b in range(0, partial.size, step):  # batches of pairs: their corners are 144 B each
                 idx = partial[b:b + step]
                 Hp = visibility.node_pair_fraction(self.nodes.vertices, pl[idx], links.source[pk[idx]],
