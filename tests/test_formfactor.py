@@ -307,6 +307,39 @@ def test_triangle_kernel_matches_reference_on_random_pairs_of_every_class():
     assert classes.far.size == 40
 
 
+def test_small_receivers_within_a_large_sources_sphere_classify_by_the_distance_to_it():
+    """A small receiver inside a large source's bounding sphere, away from the source itself:
+    the receiver's distance to the source triangle sets how smooth F_dA->s is over the receiver,
+    so the pair is far or mid (the bounding-sphere gap, used before, made every such pair near).
+    Random receivers (diameter 0.05-0.4) over and beyond a 10-wide source triangle, up to 1.5
+    above and 0.5 below its plane, tilted at random: kernel against the adaptive numpy reference
+    (rtol 1e-9); measured worst relative error 1.5e-8 (far, 181 pairs) and 7.0e-9 (mid, 27)
+    (December 2026); limit the dense solver's far/mid target 1e-5."""
+    rng = np.random.default_rng(11)
+    source = np.array([[-5.0, 0.0, -5.0], [0.0, 0.0, 5.0], [5.0, 0.0, -5.0]])  # faces +y
+    n = 300
+    centre = np.stack([rng.uniform(-6, 6, n), rng.uniform(-0.5, 1.5, n), rng.uniform(-6, 6, n)], axis=1)
+    r = centre[:, None] + 0.05 * rng.normal(size=(n, 3, 3))
+    # wind each receiver to face the source's centre
+    normal = np.cross(r[:, 1] - r[:, 0], r[:, 2] - r[:, 0])
+    flip = np.einsum("ij,ij->i", normal, source.mean(axis=0) - centre) < 0
+    r[flip] = r[flip][:, [0, 2, 1]]
+    s = np.broadcast_to(source, (n, 3, 3)).copy()
+    centres, radius = r.mean(axis=1), np.sqrt(((r - r.mean(axis=1)[:, None]) ** 2).sum(-1).max(1))
+    source_radius = np.sqrt(((source - source.mean(axis=0)) ** 2).sum(axis=1)).max()
+    sphere_gap = np.linalg.norm(centres - source.mean(axis=0), axis=1) - radius - source_radius
+    classes = classify_pairs(r, s)
+    moved = np.concatenate([classes.far, classes.mid])
+    assert moved.size >= 150
+    assert np.count_nonzero(sphere_gap[moved] < 0) >= 100  # near by the bounding spheres
+    f = triangle_form_factors(r[moved], s[moved])
+    expected = np.array([form_factor(r[i], source) for i in moved])
+    nonzero = expected > 1e-8
+    assert nonzero.sum() >= 150
+    rel = np.abs(f - expected)[nonzero] / expected[nonzero]
+    assert rel.max() < 1e-5, rel.max()
+
+
 def test_triangle_kernel_reciprocity_on_separated_pairs():
     rng = np.random.default_rng(5)
     r, s = random_facing_pairs(rng, 500, 5.0)

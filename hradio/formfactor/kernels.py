@@ -13,9 +13,9 @@ for n pairs, F_rs = 1/A_r int_{A_r} F_dA->s dA, the receiver integrated by quadr
 1. *Classification* (one drjit kernel, then ``np.nonzero`` per class): ``zero`` pairs (the
    source has nothing above the receiver's plane or the receiver nothing in front of the
    source's plane: coplanar, identical and back-facing pairs) get F = 0 exactly; ``far`` pairs
-   (the gap between the bounding spheres is at least ``far_ratio`` receiver diameters), ``mid``
-   pairs (at least ``mid_ratio`` diameters) and ``near`` pairs (all others: shared edges and
-   corners, close neighbours).
+   (the gap from the receiver's bounding sphere to the source triangle is at least
+   ``far_ratio`` receiver diameters), ``mid`` pairs (at least ``mid_ratio`` diameters) and
+   ``near`` pairs (all others: shared edges and corners, close neighbours).
 2. *Rule kernel*: one drjit kernel over the gathered far pairs (Dunavant's degree-5 rule on the
    receiver, the closed form at each of its 7 points) and one over the mid pairs (the same rule
    on the receiver's 4 midpoint children, 28 points). The embedded degree-2 rule gives the error
@@ -58,8 +58,9 @@ from .polygon import clip_triangles
 from .quadrature import integrate_receiver
 from .rules import DUNAVANT_5, TriangleRule, subdivided
 
-#: Far pairs: gap between bounding spheres >= FAR_RATIO x receiver diameter. The 7-point rule
-#: is then accurate to about 1e-6 relative (worst of random pairs: 8e-7 at 3, 1e-5 at 1.5).
+#: Far pairs: gap (receiver's bounding sphere to the source triangle) >= FAR_RATIO x receiver
+#: diameter. The 7-point rule is then accurate to about 1e-6 relative (worst of random pairs:
+#: 8e-7 at 3, 1e-5 at 1.5).
 FAR_RATIO = 3.0
 #: Mid pairs: gap >= MID_RATIO x receiver diameter; the 28-point rule's worst error at 0.75 was
 #: 6e-7 relative on random pairs (3e-5 at 0.5).
@@ -342,6 +343,29 @@ def _max3(a, b, c):
     return dr.maximum(dr.maximum(a, b), c)
 
 
+def _point_triangle_distance(p, t):
+    """Distance from points ``p`` to triangles ``t`` (three Vector3d): the distance to the plane
+    where ``p`` projects inside the triangle, else to the nearest of its edges."""
+    import drjit as dr
+
+    n = dr.cross(t[1] - t[0], t[2] - t[0])
+    nn = dr.squared_norm(n)
+    inside = nn > 0
+    for i in range(3):  # p's projection on the inner side of every edge
+        a, b = t[i], t[(i + 1) % 3]
+        inside &= dr.dot(dr.cross(b - a, p - a), n) >= 0
+    plane = dr.abs(dr.dot(p - t[0], n)) / dr.sqrt(dr.select(nn > 0, nn, 1))
+    edge = None
+    for i in range(3):  # nearest point of each edge
+        a, b = t[i], t[(i + 1) % 3]
+        ab = b - a
+        ll = dr.squared_norm(ab)
+        u = dr.clip(dr.dot(p - a, ab) / dr.select(ll > 0, ll, 1), 0, 1)
+        d = dr.norm(p - dr.fma(ab, u, a))
+        edge = d if edge is None else dr.minimum(edge, d)
+    return dr.select(inside, plane, edge)
+
+
 def _classify_dr(r, s, far_ratio, mid_ratio):
     """Class code per pair (ZERO, FAR, MID, NEAR, plus CUT) from corner lists of Vector3d."""
     import drjit as dr
@@ -359,7 +383,14 @@ def _classify_dr(r, s, far_ratio, mid_ratio):
     h_r = [dr.dot(v - s[0], n_s) for v in r]  # receiver corners in front of the source's plane
     zero = (_max3(*h_s) <= tol) | (_max3(*h_r) <= tol) | (len_r == 0) | (len_s == 0)
     cut = -_max3(*(-h for h in h_r)) < -tol  # some receiver corner behind the source's plane
-    gap = dr.norm(c_r - c_s) - rad_r - rad_s
+    # gap: a lower bound of the distance from every receiver point to the source triangle, the
+    # distance that sets how smooth F_dA->s is over the receiver (the source's size does not
+    # enter: it is integrated in closed form). The receiver's bounding sphere to the triangle,
+    # or where the source lies wholly above the receiver's plane its lowest corner's height
+    # (the receiver lies in that plane). (The gap between the two bounding spheres, used
+    # before, made a small receiver within a large source's sphere "near" however far it was
+    # from the source itself: 5% of the Cornell box's final-gather pairs, half of its time.)
+    gap = dr.maximum(_point_triangle_distance(c_r, s) - rad_r, -_max3(*(-h for h in h_s)))
     UInt32 = dr.uint32_array_t(type(len_r))
     code = dr.full(UInt32, NEAR, dr.width(gap))
     code = dr.select(gap >= mid_ratio * 2 * rad_r, MID, code)
@@ -464,8 +495,8 @@ def triangle_form_factors_with_error(
         Receiver rule of far pairs; mid pairs use it on the 4 midpoint children. Its embedded
         low rule (the rule itself if it has none) gives the error estimate.
     far_ratio : float, default FAR_RATIO (3.0)
-        Far pairs (7-point rule) have a bounding-sphere gap of at least ``far_ratio`` receiver
-        diameters.
+        Far pairs (7-point rule) have a gap (receiver's bounding sphere to the source triangle)
+        of at least ``far_ratio`` receiver diameters.
     mid_ratio : float, default MID_RATIO (1.0)
         Mid pairs (28-point rule) have a gap of at least ``mid_ratio`` receiver diameters.
     near_rtol : float, default NEAR_RTOL (1e-5)
