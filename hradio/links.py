@@ -95,7 +95,7 @@ PARTIAL_RAY_FACTOR = 4
 
 
 def evaluate_links(receiver, source, node_vertices, node_normals, visibility, *, n_rays: int, stream_offset: int,
-                   near_rtol: float | None = None, node_exposure: np.ndarray | None = None):
+                   quadrature: dict | None = None, node_exposure: np.ndarray | None = None):
     """:class:`Links` for receiver <- source node pairs, in batches of LINK_BATCH (see
     :func:`_evaluate_batch`). ``node_exposure`` (per node, :mod:`hradio.exposure`): links with a
     partly buried end get ``PARTIAL_RAY_FACTOR * n_rays`` shadow rays."""
@@ -103,18 +103,20 @@ def evaluate_links(receiver, source, node_vertices, node_normals, visibility, *,
     source = np.asarray(source, dtype=np.int64)
     parts = [
         _evaluate_batch(receiver[s:s + LINK_BATCH], source[s:s + LINK_BATCH], node_vertices, node_normals, visibility,
-                        n_rays=n_rays, stream_offset=stream_offset + s, near_rtol=near_rtol, node_exposure=node_exposure)
+                        n_rays=n_rays, stream_offset=stream_offset + s, quadrature=quadrature, node_exposure=node_exposure)
         for s in range(0, len(receiver), LINK_BATCH)  # batches of links, each whole-array
     ]
     return Links.concatenate(parts)
 
 
 def _evaluate_batch(receiver, source, node_vertices, node_normals, visibility, *, n_rays: int, stream_offset: int,
-                    near_rtol: float | None = None, node_exposure: np.ndarray | None = None):
+                    quadrature: dict | None = None, node_exposure: np.ndarray | None = None):
     """:class:`Links` for receiver <- source node pairs, with form factors, errors and visibility.
 
-    ``near_rtol`` loosens the adaptive quadrature of near pairs (the kernel's default when None);
-    its error estimate goes into ``quadrature_error``, which the refinement oracle weighs."""
+    ``quadrature``: keyword options of :func:`~hradio.formfactor.node_form_factors_with_error`
+    (``near_rtol``, ``far_ratio``, ``mid_ratio``; the kernel's defaults when None), which may
+    loosen the quadrature; its error estimate goes into ``quadrature_error``, which the
+    refinement oracle weighs."""
     from .formfactor import node_form_factors_with_error
     from .formfactor.kernels import node_child_form_factors
 
@@ -125,7 +127,7 @@ def _evaluate_batch(receiver, source, node_vertices, node_normals, visibility, *
         return Links.empty()
     # every kernel gathers the corners from the node arrays (no per-link corner arrays)
     F0, err = node_form_factors_with_error(node_vertices, receiver, source,
-                                           **({} if near_rtol is None else {"near_rtol": near_rtol}))
+                                           **(quadrature or {}))
     pf, ps = node_child_form_factors(node_vertices, node_normals, receiver, source)
     spread = pf.max(axis=1) - pf.min(axis=1)
     H = np.zeros(n, dtype=np.float32)

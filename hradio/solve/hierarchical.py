@@ -67,6 +67,13 @@ MIN_AREA_FRACTION = 1e-5
 #: to 1e-6 (its mean from 1.1e-6 to 8.4e-7, the stopping rule's level, against a limit of
 #: 2.5e-5), but the Cornell box's solve takes 0.4 s (20 %) longer.
 LINK_NEAR_RTOL = 1e-3
+#: The links' (and the final gather's) quadrature: near pairs to LINK_NEAR_RTOL, and the rules
+#: used as close to the source as they stay within it. Worst relative error of the rules against
+#: the adaptive quadrature (rtol 1e-9) on 20,000 random pairs, by gap (receiver's bounding
+#: sphere to the source triangle, in receiver diameters; December 2026): 7-point rule 1.3e-4 at
+#: >= 1, 4.1e-4 at >= 0.75, 2.7e-3 at >= 0.5; 28-point rule 7.2e-5 at >= 0.5, 2.5e-4 at
+#: >= 0.35, 1.2e-3 at >= 0.25. The dense solver keeps the kernel's 3 and 1 (1e-6 and below).
+LINK_QUADRATURE = {"near_rtol": LINK_NEAR_RTOL, "far_ratio": 0.75, "mid_ratio": 0.35}
 #: Scenes with more patches than this are clustered by default.
 CLUSTER_MIN_PATCHES = 512
 #: Stopping tolerance of the sweeps between refinement rounds (``rtol`` is met by the last round,
@@ -245,7 +252,7 @@ class _Hierarchy:
         for b in range(0, len(pl), step):  # batches of pairs, each one set of kernel launches
             e = min(len(pl), b + step)
             F[b:e] = node_form_factors_with_error(self.nodes.vertices, pl[b:e], links.source[pk[b:e]],
-                                                  near_rtol=LINK_NEAR_RTOL)[0]
+                                                  **LINK_QUADRATURE)[0]
         # exposure: the link's visibility already counts rays from buried points as blocked, so
         # its power goes to the exposed leaves, F_ls e_l k with k per link keeping the leaves'
         # own total sum A_l F_ls: k = T / (T - D), T = sum A_l F_ls over the link's pairs and
@@ -520,7 +527,7 @@ def _initial_links(h: _Hierarchy, visibility, n_rays, scale):
     rcv = np.concatenate([i, j])
     src = np.concatenate([j, i])
     links = evaluate_links(rcv, src, h.nodes.vertices, h.nodes.normals, visibility, n_rays=n_rays, stream_offset=0,
-                           near_rtol=LINK_NEAR_RTOL, node_exposure=h.exposure)
+                           quadrature=LINK_QUADRATURE, node_exposure=h.exposure)
     return links.select(links.unoccluded > 0)
 
 
@@ -828,7 +835,7 @@ def solve_hierarchical(
                 n_refined += cl.last_opened
                 if er.size:
                     new = evaluate_links(er, es, h.nodes.vertices, h.nodes.normals, visibility, n_rays=n_rays,
-                                         stream_offset=streams, near_rtol=LINK_NEAR_RTOL, node_exposure=h.exposure)
+                                         stream_offset=streams, quadrature=LINK_QUADRATURE, node_exposure=h.exposure)
                     streams += 2 * new.n_links
                     new = new.select(new.unoccluded > 0)
                     links = Links.concatenate([links, new])
@@ -872,7 +879,7 @@ def solve_hierarchical(
             t1 = time.perf_counter()
             new = evaluate_links(np.concatenate([rcv_a, rcv_b]), np.concatenate([src_a, src_b]), h.nodes.vertices,
                                  h.nodes.normals, visibility, n_rays=n_rays, stream_offset=streams,
-                                 near_rtol=LINK_NEAR_RTOL, node_exposure=h.exposure)
+                                 quadrature=LINK_QUADRATURE, node_exposure=h.exposure)
             streams += 2 * new.n_links
             seconds["links"] += time.perf_counter() - t1
             links = new.select(new.unoccluded > 0)
