@@ -114,11 +114,11 @@ class _Hierarchy:
     parent's gathered irradiance that a node receives (1 for roots and where exposure is off).
     """
 
-    def __init__(self, scene: Scene, exposure=None, enclosure=None):
+    def __init__(self, scene: Scene, exposure=None, enclosure=None, patches=None):
         self.scene = scene
         #: sampler of the nodes' enclosed fraction (``Exposure``; None: closure only capped)
         self.enclosure_sampler = enclosure
-        self.patches = patches_of(scene)
+        self.patches = patches_of(scene) if patches is None else patches
         self.tree = ElementTree.roots(self.patches.n_patches)
         self.nodes = make_elements(scene, self.patches, self.tree.patch, self.tree.level, self.tree.cell)
         self.exposure_sampler = exposure
@@ -700,12 +700,13 @@ def solve_hierarchical(
             max_final_pairs = max(0, int(limit / 4 / BYTES_PER_FINAL_PAIR))
     base_levels = None
     min_area_given = min_area
+    patches = patches_of(scene)
     if max_edge is not None:
         from ..errors import MemoryBudgetError
         from ..mesh import level_for_max_edge
         from .dense import available_memory
 
-        base_levels = level_for_max_edge(scene, patches_of(scene).triangle, max_edge)
+        base_levels = level_for_max_edge(scene, patches.triangle, max_edge)
         n_base = int(np.sum(np.left_shift(np.int64(1), 2 * base_levels)))
         limit = memory_limit if memory_limit is not None else min(available_memory() // 2, DEFAULT_MEMORY_LIMIT)
         if n_base * BYTES_PER_BASE_LEAF > limit:
@@ -718,7 +719,7 @@ def solve_hierarchical(
     t_start = time.perf_counter()
     visibility = Visibility(scene, seed=seed)
     sampler = Exposure(scene, visibility, seed=seed) if exposure or closure else None
-    h = _Hierarchy(scene, sampler if exposure else None, sampler if closure else None)
+    h = _Hierarchy(scene, sampler if exposure else None, sampler if closure else None, patches=patches)
     if min_area is None:
         min_area = MIN_AREA_FRACTION * float(h.nodes.areas.sum())
     if base_levels is not None:
