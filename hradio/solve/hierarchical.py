@@ -294,7 +294,9 @@ class _Hierarchy:
         return int(len(pl))
 
     def _gather_plan(self, links: Links):
-        """How the sweep gathers: c_l = F_l S_l, then (target node, link, weight) entries.
+        """How the sweep gathers: c_l = F_l S_l, then (target node, link, weight) entries, and
+        the final gather's (leaf, link, weight) pairs, stored leaf-major and summed per leaf
+        (``final``; None before the final gather).
 
         S_l, the radiosity link l transports: the exposed radiosity Bx of its source s, or where
         s has children, sum_k a_lk Bx[s_k] with a_lk proportional to the link's source weights
