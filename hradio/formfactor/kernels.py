@@ -631,7 +631,28 @@ def _near_pairs(rv, sv, rule: TriangleRule, rtol: float) -> tuple[np.ndarray, np
         source = [dr.gather(type(c), c, index) for c in sources]
         return _rule_average(_triangle_vecs(triangles), source, rule)[0]
 
+    def average_children(pair, triangles):
+        # the four midpoint children formed inside the kernel (the same arithmetic as
+        # rules.children): numpy (m, 4, 3, 3) children and their upload cost more than the
+        # kernel on the modern hall (22 s of its 49 s of near pairs went to rules.children)
+        import mitsuba as mi
+
+        m = len(pair)
+        lane = dr.arange(mi.UInt32, 4 * m)
+        parent = lane // 4
+        child = lane - 4 * parent
+        v0, v1, v2 = (dr.gather(type(v), v, parent) for v in _triangle_vecs(triangles))
+        m01, m12, m20 = 0.5 * (v0 + v1), 0.5 * (v1 + v2), 0.5 * (v2 + v0)
+        first, second, third = (child == k for k in range(3))
+        c0 = dr.select(first, v0, dr.select(second, m01, dr.select(third, m20, m01)))
+        c1 = dr.select(first, m01, dr.select(second, v1, dr.select(third, m12, m12)))
+        c2 = dr.select(first, m20, dr.select(second, m12, dr.select(third, v2, m20)))
+        index = dr.gather(mi.UInt32, _index(pair), parent)
+        source = [dr.gather(type(c), c, index) for c in sources]
+        return _rule_average([c0, c1, c2], source, rule)[0].reshape(m, 4)
+
     f, err = integrate_receiver(
-        pieces, owner, weights, average, rv.shape[0], rtol=rtol, atol=NEAR_ATOL
+        pieces, owner, weights, average, rv.shape[0], rtol=rtol, atol=NEAR_ATOL,
+        average_children=average_children,
     )
     return np.clip(f, 0.0, 1.0), err

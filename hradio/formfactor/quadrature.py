@@ -53,6 +53,7 @@ def integrate_receiver(
     atol: float = REFERENCE_ATOL,
     max_levels: int = MAX_LEVELS,
     max_open: int = MAX_OPEN,
+    average_children: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Adaptive integration of point values over receiver triangles, for many pairs at once.
 
@@ -67,6 +68,11 @@ def integrate_receiver(
     average : callable ``(pair_idx (M,), triangles (M, 3, 3)) -> (M,)``
         A quadrature rule's mean of the point-to-source form factor of pair ``pair_idx[i]`` over
         ``triangles[i]`` (see :data:`Average`).
+
+    average_children : callable ``(pair_idx (M,), triangles (M, 3, 3)) -> (M, 4)``, optional
+        The same means over the four midpoint children of each triangle (ordered as
+        :data:`hradio.formfactor.rules.CHILDREN`), equal to ``average`` on them: a kernel that
+        forms the children itself, so only the refined triangles' children are made here.
 
     Returns
     -------
@@ -93,8 +99,11 @@ def integrate_receiver(
         # Best current estimate of each pair (accepted part + open parents) sets its tolerance.
         estimate = value + np.bincount(pair_idx, parent, minlength=n_pairs)
         tolerance = np.maximum(rtol * np.abs(estimate), atol)
-        kids = children(triangles)  # (m, 4, 3, 3)
-        kid_vals = apply_rule(kids, pair_idx[:, None], weights[:, None] / 4.0)
+        if average_children is None:
+            kids = children(triangles)  # (m, 4, 3, 3)
+            kid_vals = apply_rule(kids, pair_idx[:, None], weights[:, None] / 4.0)
+        else:
+            kid_vals = (weights[:, None] / 4.0) * average_children(pair_idx, triangles)
         refined = kid_vals.sum(axis=1)
         change = np.abs(refined - parent)
         accept = change <= tolerance[pair_idx] * share
@@ -103,7 +112,7 @@ def integrate_receiver(
         value += np.bincount(pair_idx[accept], refined[accept], minlength=n_pairs)
         error += np.bincount(pair_idx[accept], change[accept], minlength=n_pairs)
         keep = ~accept
-        triangles = kids[keep].reshape(-1, 3, 3)
+        triangles = (kids[keep] if average_children is None else children(triangles[keep])).reshape(-1, 3, 3)
         parent = kid_vals[keep].ravel()
         pair_idx = np.repeat(pair_idx[keep], 4)
         weights = np.repeat(weights[keep], 4) / 4.0
