@@ -192,11 +192,16 @@ class Clustering:
         target = cum[lo] + self.rng.random(len(ci)) * (cum[hi] - cum[lo])
         pick = np.searchsorted(cum, target, side="right") - 1
         tri_node[c] = self.ct.order[np.clip(pick, lo, hi - 1)]  # a patch root of the cluster
-        v = nodes.vertices[tri_node]
         u = self.rng.random((len(ids), 2))
         su = np.sqrt(u[:, 0])
-        b = np.stack([1 - su, u[:, 1] * su, su * (1 - u[:, 1])], axis=1)
-        return np.einsum("nk,nkj->nj", b, v), nodes.normals[tri_node]
+        # barycentric (1 - su, u1 su, su (1 - u1)), summed corner by corner (the same values as
+        # an einsum over (n, 3, 3) corners, without that copy: it was a third of the hall's
+        # cluster-link evaluation)
+        V = nodes.vertices
+        p = V[tri_node, 0] * (1 - su)[:, None]
+        p += V[tri_node, 1] * (u[:, 1] * su)[:, None]
+        p += V[tri_node, 2] * (su * (1 - u[:, 1]))[:, None]
+        return p, nodes.normals[tri_node]
 
     def evaluate(self, rcv, src, nodes) -> ClusterLinks:
         """Visibility of new cluster links: the kernel-weighted unoccluded fraction
