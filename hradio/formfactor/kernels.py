@@ -573,8 +573,6 @@ def _form_factors(corners, corners_at, arrays_at, n, *, rule, far_ratio, mid_rat
     """The classification and the rules of :func:`triangle_form_factors_with_error` over n pairs
     given as ``corners`` (six mi.Vector3d), ``corners_at(index)`` (the same for a mi.UInt32
     subset) and ``arrays_at(idx)`` (numpy (k, 3, 3) receiver and source corners of a subset)."""
-    import drjit as dr
-
     f, err = np.zeros(n), np.zeros(n)
     classes = _classes_of(corners, far_ratio, mid_ratio)
     is_cut = np.zeros(n, bool)
