@@ -1,4 +1,4 @@
-"""Cost of the dense radiosity solver (:mod:`hradio.solve.dense`) on the Cornell box, read as a
+"""Cost of the dense radiosity solver (:mod:`hradio.solvers.dense`) on the Cornell box, read as a
 ratio to a Mitsuba path-traced render measured in the same run.
 
 For each element budget (``--sizes``, default 1000 4000 16000) the mesh is chosen with

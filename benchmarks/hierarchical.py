@@ -1,5 +1,5 @@
-"""Cost and accuracy of the hierarchical radiosity solver (:mod:`hradio.solve.hierarchical`,
-Hanrahan, Salzman & Aupperle 1991) against the dense solver (:mod:`hradio.solve.dense`), read as
+"""Cost and accuracy of the hierarchical radiosity solver (:mod:`hradio.solvers.hierarchical`,
+Hanrahan, Salzman & Aupperle 1991) against the dense solver (:mod:`hradio.solvers.dense`), read as
 ratios to a Mitsuba path-traced render measured in the same run.
 
 For each refinement threshold ``eps`` (``--eps``, default 3e-4 1e-4 3e-5 1e-5 3e-6 1e-6; 1e-6
@@ -60,7 +60,7 @@ change from the next coarser mesh (a measure of the discretisation error both sh
 clustering the hierarchical solver first links every facing pair of its patches, k (k - 1) / 2
 pairs for k patches; above ``--max-initial-pairs`` (default 2e7) that is skipped with the reason
 printed. A clustering solver (method ``"clustered"``) is used instead when
-``hradio.solve.SOLVE_METHODS`` has one. Dense cannot run on the hall (more patches than
+``hradio.solvers.SOLVE_METHODS`` has one. Dense cannot run on the hall (more patches than
 ``--max-dense``), so its rows have no error columns.
 
 **Mitsuba reference time:** ``mi.render`` of scenes/cornell-box.xml at 256 x 256, 64 spp, its own

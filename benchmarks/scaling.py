@@ -2,7 +2,7 @@
 and peak memory for generated furnished rooms of N triangles, with fitted exponents, read as ratios
 to a Mitsuba path-traced render of one of the rooms in the same run.
 
-Clustering (Smits, Arvo & Greenberg 1994; Sillion 1995; :mod:`hradio.solve.clustering`) replaces
+Clustering (Smits, Arvo & Greenberg 1994; Sillion 1995; :mod:`hradio.clusters`) replaces
 the k (k - 1) initial links between k patches by one link of the root cluster to itself, so the
 links and the time should grow about linearly in the triangle count (targets of the issue
 "Clustering": exponents <= 1.2 for both).
@@ -32,7 +32,7 @@ options) compiles the kernels first; then the timed phases:
 - ``total``: import + solve + render.
 
 Beside the actual links (element + cluster) the table prints the a-priori estimate of
-:func:`hradio.solve.hierarchical.estimate` (``eps``, ``clustering=True``).
+:func:`hradio.solvers.hierarchical.estimate` (``eps``, ``clustering=True``).
 
 **Exponents.** Least squares on log-log of total seconds and of links against triangles
 (:func:`hierarchical.fit_exponent`), printed with the targets: over the sizes that stayed within
@@ -53,7 +53,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import importlib
 import json
 import pathlib
 import resource
@@ -114,8 +113,7 @@ def measure_one(target: str, args) -> dict:
     import hradio
     from hradio.sensors import with_resolution
 
-    # `import hradio.solve.hierarchical` would find the function hradio.solve, not the package
-    estimate = importlib.import_module("hradio.solve.hierarchical").estimate
+    from hradio.solvers.options import estimate
     hradio.ensure_variant()
     options = dict(method="hierarchical", eps=args.eps, clustering=True)
 

@@ -20,7 +20,7 @@ from .errors import BackendError, HradioError, HradioWarning, MemoryBudgetError,
 from .io import read_exr, write_exr, write_png
 from .scene import Scene, ShapeInfo
 from .solution import Solution, load_solution
-from .solve import SOLVE_METHODS, solve
+from .solvers import SOLVE_METHODS, solve
 
 __version__ = "0.1.0"
 

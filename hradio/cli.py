@@ -110,14 +110,10 @@ def _render(args):
             if args.clustering != "auto":
                 options["clustering"] = args.clustering == "on"
             setting = ", ".join(f"{k} {v:.4g}" for k, v in options.items() if k in ("eps", "min_area", "max_edge")) or "defaults"
-            import importlib
+            from hradio.solvers.options import HierarchicalOptions, estimate
 
-            hier = importlib.import_module("hradio.solve.hierarchical")
-            from hradio.solve.dense import available_memory
-
-            est = hier.estimate(scene, **{k: v for k, v in options.items() if k in ("eps", "clustering")})
-            budget = options.get("link_budget") or int(
-                min(available_memory() // 2, hier.DEFAULT_MEMORY_LIMIT) / hier.BYTES_PER_LINK)
+            est = estimate(scene, **{k: v for k, v in options.items() if k in ("eps", "clustering")})
+            budget = HierarchicalOptions(link_budget=options.get("link_budget")).budgets()[0]
             print(f"{src}: estimate for this solve: {est['patches']} patches, about {est['links']:.3g} links, "
                   f"{est['memory_gib']:.2g} GiB (a rough model); the link budget is {budget:.3g} links "
                   f"(--link-budget to change it)", file=sys.stderr)

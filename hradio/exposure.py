@@ -15,7 +15,7 @@ back of a side that carries no radiosity (a one-sided surface seen from behind: 
 solid). Rays that escape or hit any front, or a two-sided back, count as exposed. e = 1 exactly
 for an element that sees no such back face; e = 0 for one wholly inside a solid.
 
-The hierarchical solver (:mod:`hradio.solve.hierarchical`) uses it twice, so that power is
+The hierarchical solver (:mod:`hradio.solvers.hierarchical`) uses it twice, so that power is
 conserved and goes where it physically lands:
 
 - push: a child c of p receives w_c H_p with w_c = e_c A_p / sum_siblings(A_k e_k) (the

@@ -29,6 +29,11 @@ MAX_REFINEMENTS = "max_refinements"
 _FORMAT = "hradio-solution-1"
 
 
+def _element_array(name: str, doc: str) -> property:
+    """A read-only view of the per-element array ``Solution.elements.<name>``."""
+    return property(lambda self: getattr(self.elements, name), doc=doc)
+
+
 @dataclasses.dataclass(eq=False)
 class Solution:
     """Radiosity per element, with the hierarchy and scene geometry it lives on.
@@ -86,28 +91,13 @@ class Solution:
     def success(self) -> bool:
         return self.status == CONVERGED
 
-    @property
-    def element_vertices(self) -> np.ndarray:
-        """(n_elements, 3, 3) corners, wound counter-clockwise about the element normal."""
-        return self.elements.vertices
-
-    @property
-    def element_areas(self) -> np.ndarray:
-        return self.elements.areas
-
-    @property
-    def element_normals(self) -> np.ndarray:
-        return self.elements.normals
-
-    @property
-    def element_triangle(self) -> np.ndarray:
-        """Index of the scene triangle each element subdivides."""
-        return self.elements.triangle
-
-    @property
-    def element_side(self) -> np.ndarray:
-        """0 for the triangle's front, 1 for its back."""
-        return self.elements.side
+    element_vertices = _element_array("vertices", "(n_elements, 3, 3) corners, wound counter-clockwise about the element normal.")
+    element_areas = _element_array("areas", "(n_elements,) element areas [scene units^2].")
+    element_normals = _element_array("normals", "(n_elements, 3) unit normals of the elements' lit side.")
+    element_triangle = _element_array("triangle", "Index of the scene triangle each element subdivides.")
+    element_side = _element_array("side", "0 for the triangle's front, 1 for its back.")
+    element_reflectance = _element_array("reflectance", "(n_elements, 3) diffuse reflectance rho.")
+    element_emission = _element_array("emission", "(n_elements, 3) emitted radiosity E = pi L_e [W/m^2].")
 
     @property
     def element_shape(self) -> np.ndarray:
@@ -117,14 +107,6 @@ class Solution:
     @property
     def shape_names(self) -> list:
         return [s.name for s in self.scene.shapes]
-
-    @property
-    def element_reflectance(self) -> np.ndarray:
-        return self.elements.reflectance
-
-    @property
-    def element_emission(self) -> np.ndarray:
-        return self.elements.emission
 
     def power(self) -> dict:
         """Energy bookkeeping [W per channel]: ``emitted`` sum(E A), ``reflected`` sum((B - E) A),

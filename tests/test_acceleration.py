@@ -1,4 +1,4 @@
-"""Anderson acceleration of the sweeps (hradio.solve.acceleration): converges where Jacobi
+"""Anderson acceleration of the sweeps (hradio.solvers.acceleration): converges where Jacobi
 crawls, to the same fixed point."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import hradio
-from hradio.solve.acceleration import Anderson
+from hradio.solvers.acceleration import Anderson
 
 from builders import array_scene, box_quads, quad_triangles
 

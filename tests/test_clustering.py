@@ -78,7 +78,7 @@ def test_cluster_transfers_create_no_energy():
 
 
 def test_closure_brings_the_clustered_furnace_closer():
-    """Closure (hradio.solve.hierarchical, closure=True): every leaf of the closed furnace filled
+    """Closure (hradio.solvers.hierarchical, closure=True): every leaf of the closed furnace filled
     with objects is enclosed, so its cluster links are scaled to gather what its element links
     leave of a uniform environment, sum_s F_ls = 1: the far-field cluster model's errors no
     longer reach the radiosity (B = E / (1 - rho) = 2 exactly); what remains is the element
@@ -160,13 +160,13 @@ def _box_with_a_fine_cube(n=12):
 def test_negligible_near_field_loses_at_most_its_bound(monkeypatch):
     """A non-admissible cluster link between two ends no larger than the minimum element area,
     whose receiver could take at most eps * P from its source, is left unopened and carries
-    nothing (hradio.solve.clustering, NEGLIGIBLE_SHARE / NEGLIGIBLE_AREA): it can only lose
+    nothing (hradio.clusters, NEGLIGIBLE_SHARE / NEGLIGIBLE_AREA): it can only lose
     light, never create it, and saves the links of a finely tessellated object's own near field.
     Box with a 1,728-triangle cube, min_area 1e-3 m^2 (the cube's leaf clusters are smaller):
     2,739 links dropped, 40k links in all instead of 62k; absorbed / emitted changes by 0.05% and
     the cube's mean luminance by 0.09% (measured); limits 0.5% and 1%. With NEGLIGIBLE_SHARE = 0
     none is dropped."""
-    clustering = __import__("importlib").import_module("hradio.solve.clustering")
+    from hradio.clusters import refinement as clustering
     scene = _box_with_a_fine_cube()
     kw = dict(eps=1e-3, clustering=True, min_area=1e-3, final_gather=False)
     monkeypatch.setattr(clustering, "NEGLIGIBLE_SHARE", 1.0)  # the default

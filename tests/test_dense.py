@@ -8,7 +8,7 @@ import pytest
 import hradio
 from hradio.errors import MemoryBudgetError
 from hradio.hierarchy import uniform_elements
-from hradio.solve.dense import form_factor_matrix, jacobi
+from hradio.solvers.dense import form_factor_matrix, jacobi
 from hradio.visibility import Visibility
 
 from builders import SCENES, array_scene, box_quads, quad_triangles

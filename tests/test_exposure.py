@@ -122,7 +122,7 @@ def _enclosure_of(scene, triangles, copies):
 
 def test_enclosed_fraction_is_the_form_factor_to_the_patches():
     """Exposure.enclosure estimates sum_j F_ij over the patches, which the closure of the
-    hierarchical solver uses (hradio.solve.hierarchical, closure). Two parallel unit squares one
+    hierarchical solver uses (hradio.solvers.hierarchical, closure). Two parallel unit squares one
     unit apart, facing each other: F = 0.19982 (Howell's catalogue, parallel equal squares, X = Y = 1;
     measured 0.1992); 2 x 256
     element samples of 64 rays, binomial sigma 0.0022, limit 0.01. Inside a closed box every ray

@@ -545,13 +545,13 @@ def test_node_indexed_form_factors_equal_the_pair_arrays():
 
 
 def test_node_child_form_factors_match_the_point_kernel():
-    """The links' one-level-down point form factors (hradio.links), gathered inside one kernel
+    """The links' one-level-down point form factors (hradio.hierarchy.links), gathered inside one kernel
     from the node arrays, equal point_to_triangle at the receiver's child centroids
-    (hradio.links.child_centroids) and from its centroid to the source's midpoint children
-    (hradio.links.child_triangles), to rounding (measured 1.6e-14)."""
+    (hradio.hierarchy.links.child_centroids) and from its centroid to the source's midpoint children
+    (hradio.hierarchy.links.child_triangles), to rounding (measured 1.6e-14)."""
     from hradio.formfactor import point_to_triangle
     from hradio.formfactor.kernels import node_child_form_factors
-    from hradio.links import child_centroids, child_triangles
+    from hradio.hierarchy.links import child_centroids, child_triangles
 
     rng = np.random.default_rng(2)
     V = rng.normal(size=(200, 3, 3))

@@ -202,22 +202,20 @@ def test_child_columns_map_to_tree_slots():
     """Links carry per-child weights in the vertex order of a node's corners; the solver maps
     them to tree slots, swapping corners 1 and 2 on back sides. Checked geometrically: the
     centroid of the child in slot k is the k-th mapped child centroid, on front and back sides."""
-    import importlib
-
-    from hradio.links import child_centroids
+    from hradio.hierarchy import Hierarchy
+    from hradio.hierarchy.links import child_centroids
 
     from builders import array_scene
 
-    hier = importlib.import_module("hradio.solve.hierarchical")
     tri = np.array([[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]], [[0.0, 1.0, 0.0], [0.0, 1.0, 1.0], [1.0, 1.0, 0.0]]])
     scene = array_scene(tri, 0.5, 0.0, twosided=[True, True])
-    h = hier._Hierarchy(scene)
+    h = Hierarchy(scene)
     roots = np.arange(h.tree.n_nodes)
     assert set(h.nodes.side.tolist()) == {0, 1}
     h.split(roots)
     kids = h.tree.first_child[roots][:, None] + np.arange(4)
     want = h.nodes.vertices[kids].mean(axis=2)  # (n, 4, 3) by slot
-    index = h._slots(roots, np.tile(np.arange(4.0), (len(roots), 1))).astype(int)  # vertex column per slot
+    index = h.slots(roots, np.tile(np.arange(4.0), (len(roots), 1))).astype(int)  # vertex column per slot
     got = np.take_along_axis(child_centroids(h.nodes.vertices[roots]), index[:, :, None], axis=1)
     np.testing.assert_allclose(got, want, atol=1e-12)
 

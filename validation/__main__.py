@@ -41,7 +41,8 @@ def _print_results(results) -> None:
                   f"{c['limit']:>10.4g}")
 
 
-def main(argv=None) -> int:
+def parser() -> argparse.ArgumentParser:
+    """The command line of ``python -m validation``."""
     parser = argparse.ArgumentParser(prog="python -m validation",
                                      description="Validate hradio against Mitsuba references.")
     commands = parser.add_subparsers(dest="command", required=True)
@@ -75,8 +76,11 @@ def main(argv=None) -> int:
     sweep.add_argument("--method", choices=("dense", "hierarchical"), action="append",
                        help="hradio method to sweep (repeatable; default both)")
     sweep.add_argument("--no-progress", action="store_true")
+    return parser
 
-    args = parser.parse_args(argv)
+
+def main(argv=None) -> int:
+    args = parser().parse_args(argv)
     progress = not args.no_progress
 
     if args.command == "run":

@@ -94,9 +94,7 @@ def solve_options(case: Case, method: str | None = None, **overrides) -> dict:
     When ``method`` overrides the case's own, the case's mesh (``max_edge``) and the options the
     chosen solver does not take are dropped, so any case runs under either method.
     """
-    import inspect
-
-    from hradio.solve import SOLVE_METHODS
+    from hradio.solvers import SOLVE_METHODS, option_names
 
     options = dict(case.solve_options)
     if method is not None:
@@ -110,7 +108,7 @@ def solve_options(case: Case, method: str | None = None, **overrides) -> dict:
     options.update(overrides)
     solver = SOLVE_METHODS.get(chosen) if chosen else None
     if solver is not None and method is not None:
-        accepted = inspect.signature(solver).parameters
+        accepted = option_names(chosen)
         options = {k: v for k, v in options.items() if k == "method" or k in accepted}
     return options
 

@@ -218,7 +218,7 @@ def point_to_triangle(points, normals, triangles) -> np.ndarray:
 def node_child_form_factors(node_vertices, node_normals, receiver, source) -> tuple[np.ndarray, np.ndarray]:
     """Point form factors of the pairs ``receiver[i]`` <- ``source[i]`` (indices into the node
     triangles ``node_vertices`` (m, 3, 3) and their unit normals (m, 3)) one level down, as the
-    hierarchy's links need them (:mod:`hradio.links`):
+    hierarchy's links need them (:mod:`hradio.hierarchy.links`):
 
     - ``at_receiver_children`` (n, 4): F from the centroids of the receiver's four midpoint
       children (barycentric (2/3, 1/6, 1/6) and permutations, then (1/3, 1/3, 1/3)), with the

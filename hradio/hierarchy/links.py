@@ -32,6 +32,22 @@ import dataclasses
 import numpy as np
 
 
+#: Relative tolerance of the near-pair form factor quadrature on links (and the final gather).
+#: Looser than the dense solver's 1e-5: a link's quadrature error is part of the oracle's error
+#: bound, so a link whose form factor is not accurate enough is refined rather than integrated
+#: harder. At 1e-4 the furnace box's worst element improves from 4e-5 to 1e-6 (its mean from
+#: 1.1e-6 to 8.4e-7, the stopping rule's level, against a limit of 2.5e-5), but the Cornell box's
+#: solve takes a fifth longer.
+LINK_NEAR_RTOL = 1e-3
+#: The links' (and the final gather's) quadrature: near pairs to LINK_NEAR_RTOL, and the rules
+#: used as close to the source as they stay within it. Worst relative error of the rules against
+#: the adaptive quadrature (rtol 1e-9) on 20,000 random pairs, by gap (receiver's bounding
+#: sphere to the source triangle, in receiver diameters): 7-point rule 1.3e-4 at >= 1, 4.1e-4 at
+#: >= 0.75, 2.7e-3 at >= 0.5; 28-point rule 7.2e-5 at >= 0.5, 2.5e-4 at >= 0.35, 1.2e-3 at
+#: >= 0.25. The dense solver keeps the kernel's 3 and 1 (1e-6 and below).
+LINK_QUADRATURE = {"near_rtol": LINK_NEAR_RTOL, "far_ratio": 0.75, "mid_ratio": 0.35}
+
+
 @dataclasses.dataclass(eq=False)
 class Links:
     receiver: np.ndarray  # (n,) int64 node id
@@ -117,8 +133,8 @@ def _evaluate_batch(receiver, source, node_vertices, node_normals, visibility, *
     (``near_rtol``, ``far_ratio``, ``mid_ratio``; the kernel's defaults when None), which may
     loosen the quadrature; its error estimate goes into ``quadrature_error``, which the
     refinement oracle weighs."""
-    from .formfactor import node_form_factors_with_error
-    from .formfactor.kernels import node_child_form_factors
+    from ..formfactor import node_form_factors_with_error
+    from ..formfactor.kernels import node_child_form_factors
 
     receiver = np.asarray(receiver, dtype=np.int64)
     source = np.asarray(source, dtype=np.int64)

@@ -113,7 +113,7 @@ def uniform_tree(levels: np.ndarray) -> ElementTree:
 def child_slot(parent_cell: np.ndarray, b1, b2, child_level) -> np.ndarray:
     """Slot (0..3) of the child of ``parent_cell`` (n, 3) that holds barycentric point (b1, b2),
     the children being at ``child_level``."""
-    from .mesh import cell_of_point
+    from ..mesh import cell_of_point
 
     m = np.left_shift(np.int64(1), np.asarray(child_level, dtype=np.int64))
     i, j, down, _ = cell_of_point(b1, b2, m)
@@ -146,7 +146,7 @@ def uniform_elements(scene, *, max_edge: float | None = None):
     Returns ``(patches, tree, leaves, elements)``: the elements are the tree's leaves, in the
     order of ``leaves`` (node ids).
     """
-    from .mesh import level_for_max_edge, make_elements, patches_of
+    from ..mesh import level_for_max_edge, make_elements, patches_of
 
     patches = patches_of(scene)
     tree = uniform_tree(level_for_max_edge(scene, patches.triangle, max_edge))

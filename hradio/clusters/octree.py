@@ -20,7 +20,7 @@ import dataclasses
 
 import numpy as np
 
-from .segments import segment_arange
+from ..segments import segment_arange
 
 #: A cluster with at most this many patches is a leaf cluster.
 LEAF_SIZE = 8

@@ -1,12 +1,16 @@
 """Solvers of the radiosity equation B_i = E_i + rho_i sum_j F_ij B_j (per RGB channel).
 
-``SOLVE_METHODS`` maps a method name to its solver; :func:`solve` validates the name and
-dispatches. ``dense`` (:mod:`hradio.solve.dense`) is the classic all-pairs method, kept as the
+``SOLVE_METHODS`` maps a method name to its solver; :func:`hradio.solve` validates the name and
+dispatches. ``dense`` (:mod:`hradio.solvers.dense`) is the classic all-pairs method, kept as the
 oracle the hierarchical solver is tested against; ``hierarchical``
-(:mod:`hradio.solve.hierarchical`, Hanrahan et al. 1991) is the default.
+(:mod:`hradio.solvers.hierarchical`, Hanrahan et al. 1991) is the default. Their options:
+:mod:`hradio.solvers.options`; how a solve ends: :mod:`hradio.solvers.status`.
 """
 
 from __future__ import annotations
+
+import dataclasses
+import inspect
 
 from .dense import solve_dense
 from .hierarchical import solve_hierarchical
@@ -20,6 +24,18 @@ def validate_method(method: str, methods: dict, what: str = "method") -> str:
     if method not in methods:
         raise ValueError(f"unknown {what} {method!r}; choose one of: {', '.join(sorted(methods))}")
     return method
+
+
+def option_names(method: str) -> frozenset:
+    """The keyword options the solver of ``method`` takes: its keyword-only parameters and the
+    fields of its options class (``solver.options_class``, where it has one)."""
+    solver = SOLVE_METHODS[validate_method(method, SOLVE_METHODS)]
+    params = inspect.signature(solver).parameters.values()
+    names = {p.name for p in params if p.kind is inspect.Parameter.KEYWORD_ONLY}
+    options_class = getattr(solver, "options_class", None)
+    if options_class is not None:
+        names |= {f.name for f in dataclasses.fields(options_class)}
+    return frozenset(names)
 
 
 def solve(scene, method: str | None = None, **options):

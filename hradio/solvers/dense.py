@@ -11,7 +11,7 @@ computed; F_ji = F_ij A_i / A_j (reciprocity, Cohen & Wallace 1993 eq. 2.32) and
 Pairs that cannot exchange light (one behind the other's plane, or coplanar) are culled first.
 
 Then solves (I - diag(rho) F) B = E per channel by Jacobi iteration (Cohen & Wallace 1993, §5.3),
-B^(k+1) = E + rho * (F @ B^(k)), with the stopping test of :mod:`hradio.solve.state`.
+B^(k+1) = E + rho * (F @ B^(k)), with the stopping test of :mod:`hradio.solvers.state`.
 O(n^2) memory and time: it is the simple, exact oracle the hierarchical solver is tested against.
 """
 
@@ -27,6 +27,7 @@ from ..hierarchy import uniform_elements
 from ..scene import Scene
 from ..segments import segment_arange
 from .state import SolverState, check_stopping, relative_change
+from .status import status_message
 
 #: Pairs handled per batch while building F (bounds temporary memory to a few hundred MB).
 PAIR_BATCH = 1 << 21
@@ -226,11 +227,7 @@ def solve_dense(
         callback=callback, progress=progress,
     )
     t3 = time.perf_counter()
-    message = {
-        "converged": f"converged in {iterations} Jacobi sweeps (relative change {residuals[-1]:.2e} <= rtol {rtol:g})",
-        "max_iterations": f"not converged after {iterations} sweeps (relative change {residuals[-1]:.2e} > rtol {rtol:g})",
-        "stopped": f"stopped by the callback after {iterations} sweeps",
-    }[status]
+    message = status_message(status, iterations=iterations, residual=residuals[-1], rtol=rtol)
     stats = {
         "n_triangles": scene.n_triangles,
         "n_patches": patches.n_patches,

@@ -1,0 +1,111 @@
+"""Cluster links: receiver <- source links with a cluster at one end or both, and their visibility.
+
+Smits, Arvo & Greenberg (1994) and Sillion (1995): links may join clusters
+(:mod:`hradio.clusters.octree`) as well as elements. In link arrays a cluster c appears as the
+negative node id -(c + 1) (:func:`cluster_index` inverts it), so one int64 array holds element
+and cluster ends alike. A link's visibility H_RS is the kernel-weighted unoccluded fraction of
+shadow rays between random points of the two ends (as for element links), the points on patches
+drawn in proportion to their exposed area A e (:mod:`hradio.exposure`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+
+def cluster_index(node):
+    return -np.asarray(node) - 1
+
+
+@dataclasses.dataclass(eq=False)
+class ClusterLinks:
+    receiver: np.ndarray  # node ids (negative: clusters)
+    source: np.ndarray
+    visibility: np.ndarray
+
+    @property
+    def n_links(self) -> int:
+        return int(self.receiver.shape[0])
+
+    def select(self, m) -> "ClusterLinks":
+        return ClusterLinks(self.receiver[m], self.source[m], self.visibility[m])
+
+    @staticmethod
+    def empty() -> "ClusterLinks":
+        return ClusterLinks(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
+
+    @staticmethod
+    def concatenate(parts) -> "ClusterLinks":
+        return ClusterLinks(*(np.concatenate([getattr(p, f) for p in parts]) for f in ("receiver", "source", "visibility")))
+
+
+
+class ClusterSampling:
+    """Geometry and visibility of link ends (part of :class:`hradio.clusters.Clustering`:
+    needs ``ct``, ``rng``, ``n_rays``, ``visibility`` and ``_sampling_cdf``)."""
+
+    def _ends(self, ids, nodes):
+        ids = np.asarray(ids)
+        c = ids < 0
+        ci = cluster_index(ids[c])
+        center = np.empty((len(ids), 3))
+        radius = np.empty(len(ids))
+        area = np.empty(len(ids))
+        e = ids[~c]
+        center[c] = self.ct.center[ci]
+        radius[c] = self.ct.radius[ci]
+        area[c] = self.ct.area[ci]
+        v = nodes.vertices[e]
+        cen = v.mean(axis=1)
+        center[~c] = cen
+        radius[~c] = np.linalg.norm(v - cen[:, None], axis=2).max(axis=1)
+        area[~c] = nodes.areas[e]
+        return c, center, radius, area
+
+    def _sample_points(self, ids, nodes, k):
+        """k random surface points (and the normals of their patches) per end."""
+        ids = np.repeat(np.asarray(ids), k)
+        c = ids < 0
+        tri_node = ids.copy()
+        ci = cluster_index(ids[c])
+        lo, hi = self.ct.start[ci], self.ct.stop[ci]
+        # a patch of the cluster, with probability in proportion to its exposed area A e
+        # (points on buried parts would only carry the burial into the link's visibility)
+        cum = self._sampling_cdf
+        target = cum[lo] + self.rng.random(len(ci)) * (cum[hi] - cum[lo])
+        pick = np.searchsorted(cum, target, side="right") - 1
+        tri_node[c] = self.ct.order[np.clip(pick, lo, hi - 1)]  # a patch root of the cluster
+        u = self.rng.random((len(ids), 2))
+        su = np.sqrt(u[:, 0])
+        # barycentric (1 - su, u1 su, su (1 - u1)), summed corner by corner (the same values as
+        # an einsum over (n, 3, 3) corners, without that copy: it was a third of the hall's
+        # cluster-link evaluation)
+        V = nodes.vertices
+        p = V[tri_node, 0] * (1 - su)[:, None]
+        p += V[tri_node, 1] * (u[:, 1] * su)[:, None]
+        p += V[tri_node, 2] * (su * (1 - u[:, 1]))[:, None]
+        return p, nodes.normals[tri_node]
+
+    def evaluate(self, rcv, src, nodes) -> ClusterLinks:
+        """Visibility of new cluster links: the kernel-weighted unoccluded fraction
+        sum K V / sum K of n_rays random point pairs, K = max(cos_r, 0) max(cos_s, 0) / r^2
+        (as for element links, :mod:`hradio.visibility`); 1 where no sample pair faces."""
+        n = len(rcv)
+        if n == 0:
+            return ClusterLinks(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
+        k = self.n_rays
+        p, n_p = self._sample_points(rcv, nodes, k)
+        q, n_q = self._sample_points(src, nodes, k)
+        d = q - p
+        r2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-300)
+        K = np.maximum(np.einsum("ij,ij->i", n_p, d), 0.0) * np.maximum(-np.einsum("ij,ij->i", n_q, d), 0.0) / (r2 * r2)
+        facing = K > 0
+        vis = np.zeros(n * k, dtype=bool)
+        if facing.any():
+            vis[facing] = self.visibility.visible(p[facing], n_p[facing], q[facing], n_q[facing])
+        seen = (K * vis).reshape(n, k).sum(axis=1)
+        total = K.reshape(n, k).sum(axis=1)
+        H = np.where(total > 0, seen / np.where(total > 0, total, 1.0), 1.0)
+        return ClusterLinks(np.asarray(rcv, np.int64), np.asarray(src, np.int64), H)

@@ -1,0 +1,206 @@
+"""Refinement of the cluster links: which to open, which to leave as negligible.
+
+Admissibility: the point approximation is used only when d > ADMISSIBILITY * (r_R + r_S) (so a
+receiver inside a source cluster's bounding sphere can never receive its own light); closer
+links, and a cluster's self-link, are opened, unless they are *negligible*: both ends are no
+larger than NEGLIGIBLE_AREA times the solve's minimum element area (finer than any element the
+solve may make), and the power the receiver could take from the source, rho_R min(P_S,
+A_R Bmax_S) (all the source emits, or the brightest of its radiosity over the receiver's whole
+hemisphere), is below NEGLIGIBLE_SHARE * eps * P. Such a link is left unopened and carries
+nothing (it loses at most that bound, and never creates light); it waits with the hidden links
+and is tested again with each new radiosity (at first only the lights emit, so nothing is
+dropped for good). This keeps a finely tessellated object (the modern hall's lamp holders:
+10,368 patches of 6e-6 m^2 each) from being linked patch by patch with its own neighbours. The
+area condition matters: without it (only the power bound), whole groups of ordinary patches
+lost their near field, and a generated 16k-triangle room absorbed 75% of the emitted light at
+eps 1e-3 instead of 97%. Otherwise the link's error is estimated as
+rho_R Phi A_proj,R ((r_R + r_S) / d + u), u the visibility uncertainty (1 for partial, 1/(n+2)
+for unanimous rays), and refined when it exceeds eps * P like element links. The end with the
+larger bounding radius is opened; element ends are left to the element oracle.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..segments import segment_arange
+from .links import ClusterLinks, cluster_index
+from .octree import reduce_ranges
+
+#: A cluster link is kept only if the centres are farther apart than this times r_R + r_S.
+ADMISSIBILITY = 1.5
+#: A non-admissible link is not opened when the power its receiver could take from its source
+#: (times the receiver's reflectance) is below this fraction of eps times the scene's power ...
+#: (0 turns the rule off). Without the closure of the cluster links
+#: (:func:`hradio.hierarchy.closure.set_closure`) and Anderson-accelerated sweeps, the modern
+#: hall's sweeps diverged with it in its lamp holders (reflectance 0.999); with them they
+#: converge.
+NEGLIGIBLE_SHARE = 1.0
+#: ... and both its ends are at most this many times the solve's minimum element area (10 was
+#: tried on the hall: more of its lamp holders' near field dropped, 3.87M links instead of 5.03M
+#: at eps 1e-4, but CIEDE2000 2.35 instead of 2.23: the holders' inner bounces carry the light
+#: of the spots inside them out into the hall).
+NEGLIGIBLE_AREA = 1.0
+
+
+class ClusterRefinement:
+    """The cluster oracle and the links it leaves waiting (part of
+    :class:`hradio.clusters.Clustering`)."""
+
+    def _source_power(self, ends, nodes, B, Bx=None):
+        """Power [W] (max over channels) that each end sends out: sum A B over a cluster's
+        patches, A Bx of an element (its exposed radiosity, :mod:`hradio.exposure`)."""
+        ends = np.asarray(ends)
+        c = ends < 0
+        P = np.empty(len(ends))
+        if c.any():
+            P[c] = self.powers(nodes, B)[cluster_index(ends[c])].max(axis=1)
+        e = ends[~c]
+        P[~c] = nodes.areas[e] * (B if Bx is None else Bx)[e].max(axis=1)
+        return P
+
+    def _area(self, ends, nodes):
+        """Surface area [m^2] of each end: its patches' for a cluster, its own for an element."""
+        ends = np.asarray(ends)
+        c = ends < 0
+        return np.where(c, self.ct.area[cluster_index(np.minimum(ends, -1))], nodes.areas[np.maximum(ends, 0)])
+
+    def _max_radiosity(self, ends, nodes, B, Bx=None, spread=None):
+        """Largest radiosity [W/m^2] (max over channels) on each end: over a cluster's patches,
+        each patch's (exposed) radiosity plus the spread of its leaves (``spread``, max - min
+        over a node's leaves; 0 when not given), which bounds its brightest leaf."""
+        Bx = B if Bx is None else Bx
+        top = Bx.max(axis=1) + (0.0 if spread is None else spread.max(axis=1))
+        ends = np.asarray(ends)
+        c = ends < 0
+        out = np.empty(len(ends))
+        if c.any():
+            ct = self.ct
+            out[c] = reduce_ranges(np.maximum, top[: self.n_patches][ct.order], ct.start, ct.stop, ct.level,
+                                   cluster_index(ends[c]))
+        out[~c] = top[ends[~c]]
+        return out
+
+
+    @property
+    def n_hidden(self) -> int:
+        """Links waiting outside the sweeps: hidden (all rays blocked) and negligible ones."""
+        return sum(part.n_links for part in self._hidden) + self.n_negligible
+
+    def hidden_links(self) -> ClusterLinks:
+        parts = self._hidden + self._negligible
+        return ClusterLinks.concatenate(parts) if parts else ClusterLinks.empty()
+
+    def wake_hidden(self) -> None:
+        """Hand the hidden (and negligible) links to the next :meth:`refine` pass, for the oracle
+        to test with a new radiosity."""
+        self._wake = True
+
+    @property
+    def n_negligible(self) -> int:
+        return sum(part.n_links for part in self._negligible)
+
+    def refine(self, nodes, B, reflectance_max, *, eps, total_power, max_new: int | None = None, Bx=None,
+               spread=None, min_area=None):
+        """One pass: open the cluster links that must or should be opened. Returns the new
+        element <- element pairs (receiver, source) for the element-link evaluator, and whether
+        anything changed."""
+        if self._wake:
+            self._wake = False
+            if self._hidden or self._negligible:
+                self.links = ClusterLinks.concatenate([self.links, *self._hidden, *self._negligible])
+                self._hidden, self._negligible = [], []
+        L = self.links
+        self.last_opened = 0
+        if L.n_links == 0:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64), False
+        # the flux each link would carry if fully visible: its error counts even when the rays
+        # found it hidden (H = 0)
+        Phi_open, w, d, cr, r_R, a_R, r_S = self._transfer(
+            ClusterLinks(L.receiver, L.source, np.ones(L.n_links)), nodes, B, Bx)
+        self_link = L.receiver == L.source
+        admissible = (d > ADMISSIBILITY * (r_R + r_S)) & ~self_link
+        rho = np.where(cr, 1.0, reflectance_max[np.maximum(L.receiver, 0)])
+        partial = (L.visibility > 0) & (L.visibility < 1)
+        u = np.where(partial, 1.0, 1.0 / (self.n_rays + 2.0))
+        aproj = self._aproj(L, w, cr, nodes)
+        err = rho * Phi_open.max(axis=1) * aproj * ((r_R + r_S) / d + u)
+        # a non-admissible link between small ends whose receiver cannot take more than a
+        # negligible power from its source (rho_R min(P_S, A_R Bmax_S) bounds it) is left
+        # unopened and carries nothing: it waits with the hidden links and is tested again with
+        # the next radiosity (NEGLIGIBLE_SHARE = 0 turns it off)
+        negligible = ~admissible & (NEGLIGIBLE_SHARE > 0)
+        if negligible.any():
+            A_R = self._area(L.receiver, nodes)
+            if min_area is not None:  # both ends within a few of the finest elements
+                small = NEGLIGIBLE_AREA * min_area
+                negligible &= (A_R <= small) & (self._area(L.source, nodes) <= small)
+        if negligible.any():
+            bound = rho * np.minimum(self._source_power(L.source, nodes, B, Bx),
+                                     A_R * self._max_radiosity(L.source, nodes, B, Bx, spread))
+            negligible &= bound < NEGLIGIBLE_SHARE * eps * total_power
+        open_ = (~admissible & ~negligible) | (admissible & (err > eps * total_power))
+        if max_new is not None:  # the link budget: open only the worst links it still allows
+            counts = self.ct.child_ptr[1:] - self.ct.child_ptr[:-1]
+            end = np.where(L.receiver < 0, L.receiver, L.source)
+            fan = counts[cluster_index(np.minimum(end, -1))].astype(np.float64)
+            fan = np.where(self_link, fan**2, fan)
+            priority = np.where(open_, np.where(admissible, err, np.inf), -1.0)
+            order = np.argsort(-priority, kind="stable")
+            allowed = order[np.cumsum(fan[order]) <= max(max_new, 0)]
+            keep_open = np.zeros_like(open_)
+            keep_open[allowed] = True
+            self.budget_limited = bool((open_ & ~keep_open).any())
+            open_ &= keep_open
+        left = ~open_ & negligible  # kept, and carrying nothing: they wait like hidden links
+        dormant = ~open_ & (L.visibility == 0) & ~negligible
+        if left.any():
+            self._negligible.append(L.select(left))
+        if dormant.any():
+            self._hidden.append(L.select(dormant))
+        dormant |= left
+        if not open_.any():
+            if dormant.any():
+                self.links = L.select(~dormant)
+            return np.zeros(0, np.int64), np.zeros(0, np.int64), False
+        self.last_opened = int(open_.sum())
+        sel = L.select(open_)
+        keep = L.select(~open_ & ~dormant)
+        s_self = sel.receiver == sel.source
+        # which end: the cluster end with the larger radius (element ends are never opened here)
+        rR, rS = r_R[open_], r_S[open_]
+        rc, sc = sel.receiver < 0, sel.source < 0
+        open_rcv = rc & (~sc | (rR >= rS)) & ~s_self
+        open_src = ~open_rcv & sc & ~s_self
+        parts_r, parts_s = [], []
+        # self-links: every ordered pair of children (a child patch with itself is planar: skipped)
+        if s_self.any():
+            ci = cluster_index(sel.receiver[s_self])
+            own, kid = self.ct.children(ci)
+            counts = np.bincount(own, minlength=len(ci))
+            # all pairs within each owner group
+            start = np.cumsum(counts) - counts
+            pair_counts = counts**2
+            grp = np.repeat(np.arange(len(ci)), pair_counts)
+            local = segment_arange(pair_counts)
+            a = kid[start[grp] + local // counts[grp]]
+            b = kid[start[grp] + local % counts[grp]]
+            ok = (a != b) | (a < 0)
+            parts_r.append(a[ok])
+            parts_s.append(b[ok])
+        if open_rcv.any():
+            own, kid = self.ct.children(cluster_index(sel.receiver[open_rcv]))
+            parts_r.append(kid)
+            parts_s.append(sel.source[open_rcv][own])
+        if open_src.any():
+            own, kid = self.ct.children(cluster_index(sel.source[open_src]))
+            parts_r.append(sel.receiver[open_src][own])
+            parts_s.append(kid)
+        new_r = np.concatenate(parts_r) if parts_r else np.zeros(0, np.int64)
+        new_s = np.concatenate(parts_s) if parts_s else np.zeros(0, np.int64)
+        both_el = (new_r >= 0) & (new_s >= 0)
+        fresh = self.evaluate(new_r[~both_el], new_s[~both_el], nodes)
+        self.links = ClusterLinks(np.concatenate([keep.receiver, fresh.receiver]),
+                                  np.concatenate([keep.source, fresh.source]),
+                                  np.concatenate([keep.visibility, fresh.visibility]))
+        return new_r[both_el], new_s[both_el], True

@@ -1,0 +1,139 @@
+"""The node arrays of hierarchical radiosity: one element tree per patch, with the geometry,
+radiosity and exposure of every node, grown by refinement.
+
+Hanrahan, Salzman & Aupperle (1991): every patch is the root of a tree of four-way splits
+(:mod:`hradio.hierarchy.tree`); each node carries its triangle, area, normal, emission
+(W/m^2) and reflectance (:func:`hradio.mesh.make_elements`), its area-mean radiosity ``B`` and
+its *exposed* radiosity ``Bx`` (W/m^2, the mean over the part outside solids,
+:mod:`hradio.exposure`). :class:`Hierarchy` holds these as flat arrays indexed by node id and
+grows them when nodes split; the transport over it lives beside it: the gather
+(:mod:`~hradio.hierarchy.gather`), push and pull (:mod:`~hradio.hierarchy.pushpull`), the
+sweep (:mod:`~hradio.hierarchy.sweep`), the closure (:mod:`~hradio.hierarchy.closure`) and the
+final gather (:mod:`~hradio.hierarchy.final_gather`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..mesh import Elements, make_elements, patches_of
+from ..scene import Scene
+from .tree import ElementTree
+
+
+def _concat_elements(a: Elements, b: Elements) -> Elements:
+    return Elements(*(np.concatenate([getattr(a, f.name), getattr(b, f.name)]) for f in dataclasses.fields(Elements)))
+
+
+class Hierarchy:
+    """Tree + per-node geometry + radiosity, grown by refinement.
+
+    Attributes (arrays of length ``tree.n_nodes`` unless said otherwise)
+    ----------
+    tree : ElementTree
+        The element trees of all patches (node k < n_patches is the root of patch k).
+    nodes : hradio.mesh.Elements
+        Every node's triangle, area, normal, emission E [W/m^2] and reflectance rho.
+    B, Bx : (n_nodes, 3)
+        Area-mean radiosity and *exposed* radiosity [W/m^2]: the mean over the part outside
+        solids (:mod:`hradio.exposure`), which is what links transport from a source.
+    exposure : (n_nodes,)
+        The node's exposed area fraction (1 where exposure is off).
+    push_weight : (n_nodes,)
+        The share w_c of its parent's gathered irradiance a node receives (1 for roots and
+        where exposure is off).
+    spread : (n_nodes, 3)
+        max - min of the exposed radiosity over the node's exposed leaves (set by the pull).
+    closure : (2, n_nodes) or None
+        Scale of each leaf's element and cluster irradiance (:func:`~hradio.hierarchy.closure.set_closure`;
+        None: none yet, or the tree has grown since).
+    final_pairs : dict or None
+        The final gather's (leaf, link, weight) pairs (:func:`~hradio.hierarchy.final_gather.final_gather`).
+    """
+
+    def __init__(self, scene: Scene, exposure=None, enclosure=None, patches=None):
+        self.scene = scene
+        #: sampler of the nodes' enclosed fraction (``Exposure``; None: closure only capped)
+        self.enclosure_sampler = enclosure
+        self.patches = patches_of(scene) if patches is None else patches
+        self.tree = ElementTree.roots(self.patches.n_patches)
+        self.nodes = make_elements(scene, self.patches, self.tree.patch, self.tree.level, self.tree.cell)
+        self.exposure_sampler = exposure
+        self.exposure = self._exposure(np.arange(self.tree.n_nodes))
+        self.push_weight = np.ones(self.tree.n_nodes)
+        self.B = self.nodes.emission.copy()
+        self.Bx = self.B.copy()
+        self.spread = np.zeros_like(self.B)
+        self.enclosed = np.full(self.tree.n_nodes, np.nan)  # measured lazily, for leaves
+        #: (2, n_nodes) scale of each leaf's element and cluster irradiance (set_closure; None:
+        #: none yet, or the tree has grown since)
+        self.closure = None
+        #: shadow rays of the final gather's partly visible pairs (final_gather)
+        self.n_final_rays = 0
+        self.final_pairs = None
+        #: the gather's cached index arrays and their key (:func:`hradio.hierarchy.gather.gather_plan`)
+        self.plan_key = None
+        self.plan = None
+        #: the last furnace probe's figures (:func:`hradio.hierarchy.closure.set_closure`)
+        self.closure_stats = {}
+
+    def split_to(self, levels: np.ndarray) -> None:
+        """Split every patch k uniformly down to ``levels[k]`` (the base mesh; one split per
+        level, whole-array)."""
+        levels = np.asarray(levels, dtype=np.int64)
+        while True:
+            t = self.tree
+            todo = np.nonzero((t.first_child < 0) & (t.level < levels[t.patch]))[0]
+            if not todo.size:
+                return
+            self.split(todo)
+
+    def _exposure(self, ids):
+        if self.exposure_sampler is None:
+            return np.ones(len(ids))
+        return self.exposure_sampler(self.nodes.vertices[ids], self.nodes.normals[ids], ids)
+
+    def split(self, nodes: np.ndarray) -> None:
+        """Split those of ``nodes`` that are still leaves (their children are then
+        ``tree.first_child[node] + 0..3``)."""
+        nodes = np.unique(nodes)
+        fresh = nodes[self.tree.first_child[nodes] < 0]
+        if fresh.size:
+            start = self.tree.n_nodes
+            self.tree.split(fresh)
+            t = self.tree
+            new = np.arange(start, t.n_nodes)
+            geo = make_elements(self.scene, self.patches, t.patch[new], t.level[new], t.cell[new])
+            self.nodes = _concat_elements(self.nodes, geo)
+            e = self._exposure(new)
+            # w_c = e_c A_p / sum_k A_k e_k over the four equal-area siblings (1 if all buried)
+            total = np.bincount(t.parent[new], weights=e, minlength=t.n_nodes)[t.parent[new]]
+            w = np.where(total > 0, 4.0 * e / np.where(total > 0, total, 1.0), 1.0)
+            self.exposure = np.concatenate([self.exposure, e])
+            self.push_weight = np.concatenate([self.push_weight, w])
+            self.B = np.concatenate([self.B, self.B[t.parent[new]]])
+            self.Bx = np.concatenate([self.Bx, self.Bx[t.parent[new]]])
+            self.spread = np.concatenate([self.spread, np.zeros((len(new), 3))])
+            self.enclosed = np.concatenate([self.enclosed, np.full(len(new), np.nan)])
+
+    def slots(self, nodes, weights):
+        """Per-link child columns (vertex order of the node's corners) -> tree slot order: a
+        back-side node's corners 1 and 2 are swapped (:func:`hradio.mesh.make_elements`)."""
+        w = weights.astype(np.float64)
+        back = self.nodes.side[nodes] == 1
+        w[back] = w[back][:, [0, 2, 1, 3]]
+        return w
+
+    def levels(self):
+        """Nodes of each level, root level first (cached until the tree grows)."""
+        t = self.tree
+        if getattr(self, "_levels_key", None) != t.n_nodes:
+            self._levels_key = t.n_nodes
+            self._levels_cache = [np.nonzero(t.level == L)[0] for L in range(t.max_level + 1)]
+            # per level, its nodes that have children and those children (m, 4): a node's four
+            # children are the consecutive first_child + 0..3
+            parents = [idx[t.first_child[idx] >= 0] for idx in self._levels_cache]
+            self.families = [(p, t.first_child[p, None] + np.arange(4)) for p in parents]
+        return self._levels_cache

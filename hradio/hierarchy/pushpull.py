@@ -1,0 +1,51 @@
+"""Push and pull: moving irradiance down and radiosity up the element trees.
+
+Hanrahan, Salzman & Aupperle (1991), procedure ``PushPullRad``: what a node gathers over its
+links [irradiance H, W/m^2] holds for all of it, so every descendant adds its ancestors'
+irradiance (the push, weighted by the exposure share ``push_weight``, :mod:`hradio.exposure`:
+buried children get nothing, exposed ones share it); the radiosity of an inner node is the
+area mean of its children's (the pull), and its exposed radiosity the exposed-area mean.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .nodes import Hierarchy
+
+
+def push(h: Hierarchy, H):
+    """Push in place: every node adds its share of what its ancestors gathered; returns H."""
+    t = h.tree
+    for idx in h.levels()[1:]:
+        H[idx] += h.push_weight[idx, None] * H[t.parent[idx]]
+    return H
+
+
+def pull(h: Hierarchy, B, Bx, *, spread=True):
+    """Fill the inner nodes of (B, Bx) (n_nodes, 3), whose leaf rows are set, from their
+    leaves: the area mean and the exposed mean; with ``spread`` also set each node's
+    ``spread`` (max - min of its exposed leaves' Bx). Returns (B, Bx)."""
+    t = h.tree
+    h.levels()
+    leaf = t.first_child < 0
+    e = h.exposure
+    seen = leaf & (e > 0)  # the spread of what a source shows: its exposed leaves
+    lo = np.where(seen[:, None], Bx, np.inf)
+    hi = np.where(seen[:, None], Bx, -np.inf)
+    A = h.nodes.areas
+    W = np.where(leaf, A * e, 0.0)  # exposed area of each node's leaves
+    for up, kids in reversed(h.families):  # pull: the deepest parents first
+        if not up.size:
+            continue
+        Ak, Wk = A[kids][..., None], W[kids]
+        W[up] = Wk.sum(axis=1)
+        B[up] = (Ak * B[kids]).sum(axis=1) / np.where(A[up] > 0, A[up], 1.0)[:, None]
+        Wu = W[up][:, None]
+        Bx[up] = np.where(Wu > 0, (Wk[..., None] * Bx[kids]).sum(axis=1) / np.where(Wu > 0, Wu, 1.0), B[up])
+        lo[up] = lo[kids].min(axis=1)
+        hi[up] = hi[kids].max(axis=1)
+    if spread:
+        h.spread = np.where(np.isfinite(hi - lo), hi - lo, 0.0)
+    return B, Bx
+

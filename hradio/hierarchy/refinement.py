@@ -1,0 +1,188 @@
+"""Adaptive refinement of the links: the oracle's passes over all links, one level at a time.
+
+Hanrahan, Salzman & Aupperle (1991), procedure ``Refine``: a link r <- s whose transfer is not
+accurate enough by the refinement oracle (:mod:`hradio.refine`) is replaced by four links to
+the children of the end it splits, evaluated in one batch (:func:`hradio.hierarchy.links.evaluate_links`).
+Here refinement is level-synchronous and whole-array: one *pass* evaluates the oracle on every
+link still to be tested, splits the chosen ends (:meth:`hradio.hierarchy.nodes.Hierarchy.split`)
+and evaluates all the new links; a *round* repeats passes with the current radiosity until no
+link is refined (multigridding, Cohen & Wallace 1993 §7.6: the solver then sweeps and starts a
+new round with the new radiosity). With clustering (:mod:`hradio.clusters`) each pass first
+opens the cluster links the cluster oracle asks for; their element pairs join the element links.
+
+*Hidden links*: links the oracle kept although all their shadow rays were blocked (F = 0) carry
+nothing in the sweeps or the final gather, so they wait outside the gather and (mostly) outside
+the link budget; every round tests them again with the new radiosity (a bright source behind
+an unanimous "hidden" may still need refining: the oracle's u = 1 / (n + 2)). In a building
+most near-field links are hidden, and they used to fill the budget.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from .links import LINK_QUADRATURE, Links, evaluate_links
+from .nodes import Hierarchy
+
+#: A hidden link (all its shadow rays blocked) is stored but never evaluated again, about an
+#: eighth of a live link's bytes: it counts as this fraction of a link against the link budget.
+HIDDEN_LINK_SHARE = 1.0 / 8.0
+
+
+def initial_links(h: Hierarchy, visibility, n_rays, scale) -> Links:
+    """Links between every pair of patches that face each other, both ways (the classic start
+    of hierarchical radiosity without clustering; k (k - 1) links for k patches)."""
+    from ..solvers.dense import FacingTest, _pairs
+
+    k = h.patches.n_patches
+    i, j = _pairs(0, k, k)
+    if len(i):
+        keep = FacingTest(h.nodes.vertices, 1e-6 * scale)(i, j)
+        i, j = i[keep], j[keep]
+    rcv = np.concatenate([i, j])
+    src = np.concatenate([j, i])
+    links = evaluate_links(rcv, src, h.nodes.vertices, h.nodes.normals, visibility, n_rays=n_rays, stream_offset=0,
+                           quadrature=LINK_QUADRATURE, node_exposure=h.exposure)
+    return links.select(links.unoccluded > 0)
+
+
+@dataclasses.dataclass
+class RoundResult:
+    """What one refinement round did."""
+
+    #: some link was refined or opened
+    changed: bool
+    #: links refined (element) or opened (cluster) in the round
+    n_refined: int
+
+
+class Refinement:
+    """The links of one hierarchical solve, refined round by round.
+
+    ``links`` holds the live element links between rounds; ``hidden`` the hidden ones (one
+    part per pass, joined only when they are tested again); ``clustering`` the cluster links
+    (:class:`hradio.clusters.Clustering`, or None). ``passes`` counts refinement passes over
+    the whole solve, ``budget_hit`` turns True once the link budget stopped refinement.
+    ``streams`` is the next free random stream of the shadow rays (two per link), so that every
+    link's rays are distinct and the solve is deterministic.
+    """
+
+    def __init__(self, h: Hierarchy, oracle, visibility, *, links: Links, clustering, n_rays: int, eps: float,
+                 total_power: float, min_area: float, link_budget: int, max_refinements: int, streams: int,
+                 seconds: dict, progress_bar=None):
+        self.h, self.oracle, self.visibility = h, oracle, visibility
+        self.links, self.clustering = links, clustering
+        self.hidden: list = []
+        self.n_rays, self.eps, self.total_power, self.min_area = n_rays, eps, total_power, min_area
+        self.link_budget, self.max_refinements = link_budget, max_refinements
+        self.streams, self.seconds, self.bar = streams, seconds, progress_bar
+        self.passes = 0
+        self.budget_hit = False
+
+    def n_all_links(self, settled=()) -> int:
+        """Links held, as counted against the budget: element links (live, ``settled`` this
+        round, and a share of the hidden ones) and cluster links."""
+        cl = self.clustering
+        n_hidden = sum(part.n_links for part in self.hidden) + (cl.n_hidden if cl is not None else 0)
+        return (self.links.n_links + sum(part.n_links for part in settled) + (cl.links.n_links if cl is not None else 0)
+                + int(n_hidden * HIDDEN_LINK_SHARE))
+
+    def _evaluate(self, receiver, source) -> Links:
+        """New element links receiver <- source (both ways of a pair are separate links)."""
+        h = self.h
+        new = evaluate_links(receiver, source, h.nodes.vertices, h.nodes.normals, self.visibility, n_rays=self.n_rays,
+                             stream_offset=self.streams, quadrature=LINK_QUADRATURE, node_exposure=h.exposure)
+        self.streams += 2 * new.n_links
+        return new
+
+    def round(self) -> RoundResult:
+        """Refinement passes with the current radiosity until no link is refined, the link
+        budget is reached or ``max_refinements`` passes have run. B is fixed during them, so a
+        link the oracle kept stays kept for the rest of the round: it is set aside in
+        ``settled`` (one part per pass, not copied again), and ``links`` holds only the links
+        still to be tested (at first all of them, then the children made by the last pass)."""
+        t0 = time.perf_counter()
+        changed = False
+        if self.hidden:  # the radiosity has changed: test the hidden links again
+            self.links, self.hidden = Links.concatenate([self.links, *self.hidden]), []
+        if self.clustering is not None:
+            self.clustering.wake_hidden()
+        settled: list = []
+        n_refined = 0
+        while self.passes < self.max_refinements:
+            if self.n_all_links(settled) >= self.link_budget:
+                self.budget_hit = True
+                break
+            cl_changed, opened = self._cluster_pass(settled)
+            n_refined += opened
+            refined = self._element_pass(settled, cl_changed)
+            if refined is None:
+                break
+            changed = True
+            self.passes += 1
+            n_refined += refined
+        self.links = Links.concatenate([*settled, self.links])
+        self.seconds["refine"] += time.perf_counter() - t0
+        return RoundResult(changed, n_refined)
+
+    def _cluster_pass(self, settled) -> tuple[bool, int]:
+        """Open the cluster links the cluster oracle asks for; their element <- element pairs
+        join the live element links. Returns (anything changed, links opened)."""
+        cl, h = self.clustering, self.h
+        if cl is None:
+            return False, 0
+        t1 = time.perf_counter()
+        er, es, cl_changed = cl.refine(h.nodes, h.B, h.nodes.reflectance.max(axis=1), Bx=h.Bx, eps=self.eps,
+                                       total_power=self.total_power, max_new=self.link_budget - self.n_all_links(settled),
+                                       spread=h.spread, min_area=self.min_area)
+        self.budget_hit |= cl.budget_limited
+        if er.size:
+            new = self._evaluate(er, es)
+            new = new.select(new.unoccluded > 0)
+            self.links = Links.concatenate([self.links, new])
+        self.seconds["links"] += time.perf_counter() - t1
+        return cl_changed, cl.last_opened
+
+    def _element_pass(self, settled, cl_changed) -> int | None:
+        """The oracle on every live element link; the refined ones are replaced by the links to
+        the children of the end they split. Returns the number of links refined, or None when
+        the round is over (nothing refined and no cluster link opened)."""
+        h, links = self.h, self.links
+        can_split = h.nodes.areas / 4.0 >= self.min_area * (1 - 1e-9)
+        refine, split_rcv = self.oracle(links, h.nodes.areas, h.nodes.reflectance, h.Bx, h.spread, eps=self.eps,
+                                        total_power=self.total_power, can_split=can_split, n_rays=self.n_rays)
+        room = (self.link_budget - self.n_all_links(settled)) // 3  # a refined link becomes four
+        if refine.sum() > max(room, 0):  # refine the worst links the budget still allows
+            self.budget_hit = True
+            error = np.where(refine, self.oracle.last_error, -np.inf)
+            worst = np.argsort(-error, kind="stable")[:max(room, 0)]
+            refine = np.zeros_like(refine)
+            refine[worst] = True
+        dormant = (links.visibility == 0) & ~refine
+        if dormant.any():
+            self.hidden.append(links.select(dormant))
+        kept = ~refine & ~dormant
+        if kept.any():
+            settled.append(links.select(kept))
+        if not refine.any():
+            self.links = Links.empty()
+            return 0 if cl_changed else None
+        sel = links.select(refine)
+        by_rcv = split_rcv[refine]
+        h.split(sel.receiver[by_rcv])
+        h.split(sel.source[~by_rcv])
+        # children replace a refined link's split end: 4 links each
+        cr = h.tree.first_child[sel.receiver[by_rcv]][:, None] + np.arange(4)
+        cs = h.tree.first_child[sel.source[~by_rcv]][:, None] + np.arange(4)
+        t1 = time.perf_counter()
+        new = self._evaluate(np.concatenate([cr.ravel(), np.repeat(sel.receiver[~by_rcv], 4)]),
+                             np.concatenate([np.repeat(sel.source[by_rcv], 4), cs.ravel()]))
+        self.seconds["links"] += time.perf_counter() - t1
+        self.links = new.select(new.unoccluded > 0)
+        if self.bar is not None:
+            self.bar.update(1)
+            self.bar.set_postfix(nodes=h.tree.n_nodes, links=self.links.n_links + sum(p.n_links for p in settled))
+        return int(refine.sum())

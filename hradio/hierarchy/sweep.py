@@ -1,0 +1,57 @@
+"""One Jacobi sweep of hierarchical radiosity: gather, push, leaf update.
+
+Hanrahan, Salzman & Aupperle (1991), ``SolveSystem``: the irradiance H [W/m^2] of every node
+from the current exposed radiosity over the element links (:func:`hradio.hierarchy.gather.irradiance`,
+with the push) plus what the cluster links deliver, scaled by the closure
+(:mod:`hradio.hierarchy.closure`); then every leaf's B = E + rho H (W/m^2) and its exposed
+radiosity Bx = E + rho H / e (e its exposed fraction). The inner nodes follow by the pull
+(:func:`hradio.hierarchy.pushpull.pull`), which the caller applies after any mixing
+(:mod:`hradio.solvers.acceleration`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .closure import set_closure
+from .gather import irradiance
+from .links import Links
+from .nodes import Hierarchy
+from .pushpull import push
+
+
+def sweep(h: Hierarchy, links: Links, extra: np.ndarray | None = None, probe=None):
+    """One Jacobi sweep of gather + push: returns the new (B, Bx) (n_nodes, 3) with the leaf
+    rows set; :func:`~hradio.hierarchy.pushpull.pull` fills the inner nodes (the caller may mix the leaves first).
+    ``extra``: irradiance (n_nodes, 3) gathered elsewhere (cluster links; pushed in place).
+    ``probe``: (Bx1, H_cluster) of the furnace probe (:func:`~hradio.hierarchy.closure.uniform_state`'s exposed
+    radiosity and what the cluster links gather from it, or None): the element links gather
+    it as a fourth column of this sweep's own gather (a third of a gather instead of a whole
+    one), :func:`~hradio.hierarchy.closure.set_closure` then sets the closure this sweep already uses; its figures
+    are left in ``closure_stats``."""
+    t = h.tree
+    n = t.n_nodes
+    if probe is None:
+        H = irradiance(h, links)
+    else:
+        Bx1, H_cluster = probe
+        H = irradiance(h, links, Bx=np.concatenate([h.Bx, Bx1[:, :1]], axis=1))
+        # a uniform Bx1 has equal channels, so one column is the probe's (set_closure takes
+        # the max over channels)
+        h.closure_stats = set_closure(h, H[:, 3:], H_cluster)
+        H = H[:, :3]
+    leaf = t.first_child < 0
+    closure = h.closure if h.closure is not None and h.closure.shape[1] == n else None
+    if closure is not None:
+        H[leaf] *= closure[0, leaf, None]
+    if extra is not None:  # pushed in place: the cluster gather made it for this sweep
+        Hc = push(h, extra)
+        H[leaf] += Hc[leaf] * (1.0 if closure is None else closure[1, leaf, None])
+    e = h.exposure
+    E, rho = h.nodes.emission, h.nodes.reflectance
+    B = np.zeros((n, 3))
+    Bx = np.zeros((n, 3))
+    B[leaf] = E[leaf] + rho[leaf] * H[leaf]
+    el = e[leaf, None]
+    Bx[leaf] = E[leaf] + rho[leaf] * H[leaf] / np.where(el > 0, el, 1.0)
+    return B, Bx

@@ -1,0 +1,310 @@
+"""Hierarchical radiosity with adaptive refinement (the default solver).
+
+Hanrahan, Salzman & Aupperle (1991), "A rapid hierarchical radiosity algorithm": every patch is
+the root of an element tree (:mod:`hradio.hierarchy`); light is exchanged over *links*
+receiver <- source placed at the coarsest pair of levels where the transfer is accurate enough
+according to a refinement oracle (:mod:`hradio.refine`). The solver alternates (multigridding,
+Cohen & Wallace 1993 §7.6):
+
+1. **refine** all links with the current radiosity (:mod:`hradio.hierarchy.refinement`);
+2. **sweep**: Jacobi sweeps of gather + push + pull (:mod:`hradio.hierarchy.sweep`), with the
+   closure probe (:mod:`hradio.hierarchy.closure`) and Anderson mixing
+   (:mod:`hradio.solvers.acceleration`), loosely while refinement goes on, to ``rtol`` at the end;
+
+until the links no longer change; then
+
+3. **final gather** (:mod:`hradio.hierarchy.final_gather`): every leaf gathers over its
+   ancestors' links with its own form factors, and the sweeps run again to ``rtol``.
+
+Initial links join every pair of patches that face each other, or, with clustering
+(:mod:`hradio.clusters`; Smits et al. 1994, Sillion 1995), the root cluster to itself. The
+options are :class:`hradio.solvers.options.HierarchicalOptions`; the statuses are those of
+:mod:`hradio.solvers.status`. Python loops run over refinement passes, sweeps and tree levels only.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..hierarchy import Hierarchy, Links
+from ..hierarchy.closure import uniform_state
+from ..hierarchy.final_gather import final_gather
+from ..hierarchy.pushpull import pull, push
+from ..hierarchy.refinement import Refinement, initial_links
+from ..hierarchy.sweep import sweep
+from ..mesh import Elements, patches_of
+from ..refine import get_oracle
+from ..scene import Scene
+from .acceleration import Anderson
+from .options import CLUSTER_MIN_PATCHES, DEFAULT_EPS, MIN_AREA_FRACTION, HierarchicalOptions, estimate
+from .state import SolverState, relative_change
+from .status import status_message
+
+#: Stopping tolerance of the sweeps between refinement rounds (``rtol`` is met by the last round,
+#: or with a final gather by the sweeps after it).
+INTERMEDIATE_RTOL = 1e-3
+#: Multigridding ends when a refinement round refines fewer than this share of the links: the
+#: radiosity then hardly moves any more, and further rounds only nudge a few links that sit at
+#: the threshold (each round costs a gather plan, a closure probe and sweeps over *all* links).
+#: On the Cornell box at eps 1e-6 the rounds after the first 1.036M links refined 3,300, 449,
+#: 188, 84, ... links (0.3 %, 0.04 %, ...): 11 rounds and 45 % of the solve's time for the last
+#: 0.4 % of its links. 0 gives the strict rule.
+SETTLED_SHARE = 1e-3
+
+__all__ = ["DEFAULT_EPS", "HierarchicalOptions", "estimate", "solve_hierarchical"]
+
+_CLOSURE_STATS = {"max_closure": None, "mean_closure": None, "n_closure_capped": 0, "n_closure_raised": 0,
+                  "n_gain_capped": 0, "enclosed_area": 0.0}
+
+
+class Sweeps:
+    """Jacobi sweeps over the current links to a tolerance, counted over the whole solve.
+
+    Each run starts with the furnace probe of the current links (a fourth column of the first
+    sweep's gather, with ``closure``), mixes the leaves' (B, Bx) with Anderson acceleration
+    (``acceleration="anderson"``), pulls the inner nodes once per sweep and stops at ``tol``,
+    at ``max_iterations`` sweeps in all, or when ``callback(SolverState)`` returns True."""
+
+    def __init__(self, h: Hierarchy, clustering, options: HierarchicalOptions, seconds: dict, callback=None):
+        self.h, self.clustering, self.options, self.seconds, self.callback = h, clustering, options, seconds, callback
+        self.iterations = 0
+        self.residuals: list = []
+        self.status = "max_iterations"
+        self.closure_stats = dict(_CLOSURE_STATS)
+
+    def cluster_gather(self, B, Bx):
+        """What the cluster links deliver to every node from (B, Bx), or None without clustering."""
+        h, cl = self.h, self.clustering
+        return None if cl is None else cl.gather(h.nodes, B, h.tree.n_nodes, Bx=Bx, exposure=h.exposure)
+
+    def run(self, links: Links, tol: float) -> bool:
+        """Sweep until the relative change is at most ``tol``; False when stopped before."""
+        h, options = self.h, self.options
+        probe = None
+        if options.closure:  # the furnace probe of the current links (a column of the first sweep)
+            t1 = time.perf_counter()
+            B1, Bx1 = uniform_state(h)
+            Hc = self.cluster_gather(B1, Bx1)
+            probe = (Bx1, None if Hc is None else push(h, Hc))
+            self.seconds["closure"] += time.perf_counter() - t1
+        leaf = h.tree.first_child < 0
+        nl = int(leaf.sum())
+        mixer = None
+        if options.acceleration == "anderson":  # on the leaves' (B, Bx): the inner nodes follow by the pull
+            E_leaf = h.nodes.emission[leaf]
+            mixer = Anderson(lower=np.concatenate([E_leaf, E_leaf]).ravel())
+        while self.iterations < options.max_iterations:
+            B, Bx = sweep(h, links, self.cluster_gather(h.B, h.Bx), probe)
+            if probe is not None:
+                self.closure_stats.update(h.closure_stats)
+                probe = None
+            res = relative_change(B[leaf], h.B[leaf])
+            self.iterations += 1
+            self.residuals.append(res)
+            if mixer is not None and res > tol:
+                x = np.concatenate([h.B[leaf], h.Bx[leaf]]).ravel()
+                mixed = mixer.step(x, np.concatenate([B[leaf], Bx[leaf]]).ravel()).reshape(2 * nl, 3)
+                B[leaf], Bx[leaf] = mixed[:nl], mixed[nl:]
+            h.B, h.Bx = pull(h, B, Bx)  # once per sweep, after any mixing
+            if self.callback is not None and self.callback(SolverState(self.iterations, h.B, res)):
+                self.status = "stopped"
+                return False
+            if res <= tol:
+                return True
+        self.status = "max_iterations"
+        return False
+
+
+def _start(scene: Scene, options: HierarchicalOptions, link_budget: int, seconds: dict, progress_bar):
+    """The hierarchy (with its base mesh), the clustering and the initial links: a
+    :class:`~hradio.hierarchy.refinement.Refinement` ready for its first round."""
+    from ..clusters import Clustering, build_clusters
+    from ..exposure import Exposure
+    from ..visibility import Visibility
+
+    oracle = get_oracle(options.oracle)
+    patches = patches_of(scene)
+    base_levels = options.base_levels(scene, patches)
+    t_start = time.perf_counter()
+    visibility = Visibility(scene, seed=options.seed)
+    sampler = Exposure(scene, visibility, seed=options.seed) if options.exposure or options.closure else None
+    h = Hierarchy(scene, sampler if options.exposure else None, sampler if options.closure else None, patches=patches)
+    min_area = options.min_area
+    if min_area is None:
+        min_area = MIN_AREA_FRACTION * float(h.nodes.areas.sum())
+    if base_levels is not None:
+        h.split_to(base_levels)
+        if options.min_area is None:  # the leaves are the base mesh (like the dense solver's)
+            min_area = float(h.nodes.areas[h.tree.first_child < 0].min())
+    clustering = options.clustering
+    if clustering is None:
+        clustering = h.patches.n_patches > CLUSTER_MIN_PATCHES
+    cl = None
+    if clustering:
+        roots = np.arange(h.patches.n_patches)
+        cl = Clustering(build_clusters(h.nodes.vertices[roots], h.nodes.areas[roots], h.nodes.normals[roots]),
+                        h.patches.n_patches, visibility, options.n_rays, options.seed,
+                        patch_weight=h.nodes.areas[roots] * h.exposure[roots])
+        links, n_initial = Links.empty(), 1
+    else:
+        links = initial_links(h, visibility, options.n_rays, scene.scale)
+        n_initial = links.n_links
+    seconds["initial_links"] = time.perf_counter() - t_start
+    roots = slice(0, h.patches.n_patches)  # a base mesh adds nodes below them
+    total_power = float((h.nodes.emission[roots] * h.nodes.areas[roots, None]).sum(axis=0).max())
+    refinement = Refinement(h, oracle, visibility, links=links, clustering=cl, n_rays=options.n_rays,
+                            eps=options.eps, total_power=total_power, min_area=min_area, link_budget=link_budget,
+                            max_refinements=options.max_refinements, streams=2 * n_initial, seconds=seconds,
+                            progress_bar=progress_bar)
+    return refinement, sampler, n_initial
+
+
+def solve_hierarchical(scene: Scene, *, callback=None, progress: bool = False, **options):
+    """Hierarchical radiosity (Hanrahan et al. 1991) with refinement, multigridding, clustering
+    and a final gather; see the module docstring for the algorithm.
+
+    Parameters
+    ----------
+    scene : Scene
+    callback : callable, optional
+        ``callback(SolverState)`` after each sweep; return True to stop (status ``"stopped"``).
+    progress : bool
+        Progress bars (default False).
+    **options
+        Keyword-only fields of :class:`~hradio.solvers.options.HierarchicalOptions` (``eps``,
+        ``max_edge``, ``clustering``, ``rtol``, ``link_budget``, ...), each with its default
+        and meaning documented there.
+
+    Returns
+    -------
+    hradio.Solution
+        With ``status`` one of ``converged``, ``budget``, ``max_refinements``,
+        ``max_iterations``, ``stopped`` (:mod:`hradio.solvers.status`).
+    """
+    from tqdm import tqdm
+
+    opts = HierarchicalOptions(**options)
+    get_oracle(opts.oracle)  # an unknown name fails before anything is computed
+    link_budget, max_final_pairs = opts.budgets()
+    seconds = {"initial_links": 0.0, "refine": 0.0, "links": 0.0, "solve": 0.0, "final_gather": 0.0, "closure": 0.0}
+    t_start = time.perf_counter()
+    bar = tqdm(desc="hierarchical", disable=not progress, leave=False, unit="pass")
+    refinement, sampler, n_initial = _start(scene, opts, link_budget, seconds, bar)
+    h = refinement.h
+    sweeps = Sweeps(h, refinement.clustering, opts, seconds, callback)
+    rounds = 0
+    while True:
+        # ---- refine with the current radiosity
+        outcome = refinement.round()
+        # a round that refined only a sliver of the links is the last one (SETTLED_SHARE)
+        # (never the first round: it refined with the emission alone, before any light bounced)
+        rounds += 1
+        settling = outcome.changed and rounds > 1 and outcome.n_refined <= SETTLED_SHARE * refinement.n_all_links()
+        # ---- sweep with the current links: loosely while refinement goes on (multigridding
+        # only needs the light roughly in place to refine), to rtol once it has stopped; with a
+        # final gather to follow, the last round does not sweep at all (the final gather's
+        # sweeps meet rtol, and converging the links' own solution first cost a third of the
+        # sweeps on the Cornell box's 15,488-leaf mesh)
+        final_round = (not outcome.changed or settling or refinement.budget_hit
+                       or refinement.passes >= opts.max_refinements)
+        t0 = time.perf_counter()
+        ok = True
+        if not (final_round and opts.final_gather):
+            ok = sweeps.run(refinement.links, opts.rtol if final_round else max(opts.rtol, INTERMEDIATE_RTOL))
+        seconds["solve"] += time.perf_counter() - t0
+        if not ok:
+            status = sweeps.status
+            break
+        if refinement.budget_hit:
+            status = "budget"
+            break
+        if not outcome.changed or settling:
+            status = "converged"
+            break
+        if refinement.passes >= opts.max_refinements:
+            status = "max_refinements"
+            break
+    n_final_pairs = 0
+    if opts.final_gather and status in ("converged", "budget", "max_refinements"):
+        # ---- final gather, then the sweeps to rtol over it (or over the links alone, when it
+        # made no pairs: every link already ends on leaves)
+        t0 = time.perf_counter()
+        n_final_pairs = final_gather(h, refinement.links, max_pairs=max_final_pairs, visibility=refinement.visibility,
+                                     n_rays=opts.n_rays, stream_offset=refinement.streams)
+        seconds["final_gather"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        if not sweeps.run(refinement.links, opts.rtol):
+            status = sweeps.status
+        seconds["solve"] += time.perf_counter() - t0
+    bar.close()
+    seconds["refine"] -= seconds["links"]
+    seconds["solve"] -= seconds["closure"]
+    seconds["total"] = time.perf_counter() - t_start
+    return _solution(scene, opts, refinement, sweeps, sampler, status, n_initial, n_final_pairs, seconds)
+
+
+solve_hierarchical.options_class = HierarchicalOptions
+
+
+def _solution(scene, opts: HierarchicalOptions, refinement: Refinement, sweeps: Sweeps, sampler, status, n_initial,
+              n_final_pairs, seconds):
+    """The :class:`hradio.Solution` of a finished solve: the leaves' radiosity, the stats, the
+    status message and the links (kept for inspection)."""
+    from ..solution import Solution
+
+    h, cl, links = refinement.h, refinement.clustering, refinement.links
+    hidden_all = Links.concatenate(refinement.hidden) if refinement.hidden else Links.empty()
+    cluster_hidden = None if cl is None else cl.hidden_links()
+    tree = h.tree
+    leaves = tree.leaves()
+    elements = Elements(*(getattr(h.nodes, f)[leaves] for f in Elements.__dataclass_fields__))
+    levels = tree.level
+    n_cluster = 0 if cl is None else cl.links.n_links + cluster_hidden.n_links
+    residuals = sweeps.residuals
+    stats = {
+        "n_triangles": scene.n_triangles,
+        "n_patches": h.patches.n_patches,
+        "n_elements": len(leaves),
+        "n_nodes": tree.n_nodes,
+        "n_links": links.n_links + hidden_all.n_links + n_cluster,
+        "n_element_links": links.n_links + hidden_all.n_links,
+        "n_cluster_links": n_cluster,
+        "n_hidden_links": hidden_all.n_links + (0 if cl is None else cluster_hidden.n_links),
+        "n_negligible_links": 0 if cl is None else cl.n_negligible,
+        "n_clusters": 0 if cl is None else cl.ct.n_clusters,
+        "clustering": cl is not None,
+        "n_initial_links": n_initial,
+        "n_rays": refinement.visibility.rays_traced + (0 if sampler is None else sampler.rays_traced),
+        "n_exposure_rays": 0 if sampler is None else sampler.rays_traced,
+        "n_final_gather_pairs": n_final_pairs,
+        "n_final_gather_rays": h.n_final_rays,
+        **sweeps.closure_stats,
+        "refinement_passes": refinement.passes,
+        "iterations": sweeps.iterations,
+        "residuals": residuals,
+        "elements_per_level": np.bincount(levels[leaves], minlength=tree.max_level + 1).tolist(),
+        "links_per_level": np.bincount(levels[np.concatenate([links.receiver, hidden_all.receiver])],
+                                       minlength=tree.max_level + 1).tolist(),
+        "min_area": refinement.min_area,
+        "eps": opts.eps,
+        "seconds": seconds,
+    }
+    message = status_message(status, refined=True, iterations=sweeps.iterations,
+                             residual=residuals[-1] if residuals else float("nan"), rtol=opts.rtol,
+                             passes=refinement.passes, settled_share=SETTLED_SHARE,
+                             max_refinements=opts.max_refinements, link_budget=refinement.link_budget,
+                             n_links=refinement.n_all_links())
+    sol = Solution(scene=scene, patches=h.patches, tree=tree, leaves=leaves, elements=elements, radiosity=h.B[leaves],
+                   stats=stats, status=status, message=message, method="hierarchical",
+                   exposure=None if not opts.exposure else h.exposure[leaves],
+                   options={"eps": opts.eps, "min_area": refinement.min_area, "rtol": opts.rtol,
+                            "max_iterations": opts.max_iterations, "max_edge": opts.max_edge, "n_rays": opts.n_rays,
+                            "seed": opts.seed, "oracle": opts.oracle, "clustering": cl is not None,
+                            "exposure": bool(opts.exposure), "final_gather": bool(opts.final_gather),
+                            "closure": bool(opts.closure), "acceleration": opts.acceleration,
+                            "link_budget": refinement.link_budget})
+    sol._links = Links.concatenate([links, hidden_all]) if hidden_all.n_links else links
+    sol._cluster_links = None if cl is None else type(cl.links).concatenate([cl.links, cluster_hidden])
+    return sol

@@ -1,0 +1,215 @@
+"""Options of the hierarchical solver, validated once, and its memory model.
+
+:class:`HierarchicalOptions` groups what ``hradio.solve(scene, method="hierarchical", ...)``
+takes (every field a keyword of :func:`hradio.solve`, with its default and its meaning), and
+:meth:`HierarchicalOptions.budgets` turns the memory limit into the link and final-gather
+budgets. :func:`estimate` is the a-priori size model the command line prints before a solve.
+Memory in bytes, areas in scene units^2, ``eps`` a fraction of the scene's emitted power.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..mesh import patches_of
+from ..scene import Scene
+
+#: Default minimum element area, as a fraction of the total area of all patches.
+MIN_AREA_FRACTION = 1e-5
+#: Scenes with more patches than this are clustered by default.
+CLUSTER_MIN_PATCHES = 512
+#: Default refinement threshold: a link is refined when it may misplace more than this fraction
+#: of the scene's total emitted power. At 1.7e-5 the Cornell box's image at the command line's
+#: defaults is no worse than the dense solver's (CIEDE2000 0.948 against 0.952; 2e-5 gave 0.980).
+DEFAULT_EPS = 1.7e-5
+#: Links per patch at eps = 1e-3 and their growth eps^-LINKS_EPS_EXPONENT, used by
+#: :func:`estimate`, fitted to the modern hall with clustering, the negligible near field and
+#: closure (57,192 patches: 5.35M links at eps 1.7e-5, 5.39M at 1e-5; the lamp holders' near
+#: field is most of them, so eps changes little).
+LINKS_PER_PATCH_AT_1E3 = 83.0
+LINKS_EPS_EXPONENT = 0.03
+#: Bytes per link during refinement (arrays plus the evaluation temporaries), measured.
+BYTES_PER_LINK = 700.0
+#: Bytes per (leaf, link) pair of the final gather (index, link, weight, and the gather's
+#: temporaries in the sweeps).
+BYTES_PER_FINAL_PAIR = 40.0
+#: Bytes per leaf of a base mesh (``max_edge``): the node arrays (geometry, radiosity, exposure,
+#: closure) of the leaf and its share of the inner nodes, with the sweeps' temporaries. The
+#: final gather's pairs (a few hundred per leaf) have their own budget, ``max_final_pairs``.
+BYTES_PER_BASE_LEAF = 2e3
+#: Default memory the links may use: half the free memory, at most this (4 GiB), so that large
+#: scenes stay within about 8 GiB in all on a workstation.
+DEFAULT_MEMORY_LIMIT = 4 << 30
+#: Values of ``acceleration``.
+ACCELERATIONS = ("anderson", None)
+
+
+@dataclasses.dataclass(frozen=True)
+class HierarchicalOptions:
+    """Options of :func:`hradio.solvers.hierarchical.solve_hierarchical` (all keyword-only there).
+
+    Refinement
+    ----------
+    eps : float
+        Refinement threshold as a fraction of the scene's total emitted power (default
+        ``DEFAULT_EPS``): a link whose estimated error of transferred power exceeds ``eps * P``
+        is refined.
+    min_area : float, optional
+        No element is split below this area (scene units^2); default ``MIN_AREA_FRACTION`` of
+        the total area, or with ``max_edge`` the area of the smallest element of the base mesh.
+    max_edge : float, optional
+        Base mesh: before refinement every patch is split uniformly until no element edge is
+        longer than ``max_edge`` (scene units; the dense solver's mesh of the same ``max_edge``),
+        so the leaves are at least that fine; None (default): the leaves are only what the
+        refinement makes. The links are still placed hierarchically above the leaves, and the
+        final gather gives every leaf its own form factor to each of its ancestors' sources: the
+        leaf count sets the image's resolution and ``eps`` the links' accuracy, so the links
+        hardly grow with the leaves (Hanrahan et al. 1991, whose minimum area A_eps plays this
+        role). A base mesh of more than ``memory_limit / BYTES_PER_BASE_LEAF`` leaves is refused
+        with :class:`~hradio.errors.MemoryBudgetError` before anything is computed.
+    max_refinements : int
+        Refinement passes at most, over all rounds (default 256; each pass goes one level down,
+        each round starts again from the top with the new radiosity). Reaching it ends the solve
+        with status ``"max_refinements"`` (complete for the links made so far).
+    n_rays : int
+        Shadow rays per link, and per (leaf, link) pair of the final gather where the link is
+        partly visible (default 8).
+    seed : int
+        Visibility sampler seed: the same seed gives the same links and radiosity bit for bit.
+    oracle : str
+        Name in :data:`hradio.refine.REFINE_ORACLES` (default ``"bf"``).
+    clustering : bool, optional
+        Start from one link, the root cluster to itself, over an octree of clusters
+        (:mod:`hradio.clusters`; Smits et al. 1994, Sillion 1995) instead of linking every
+        facing pair of patches (k^2 links). Default: on for scenes of more than
+        ``CLUSTER_MIN_PATCHES`` patches.
+
+    Transport
+    ---------
+    exposure : bool
+        Weigh the push-down and the sources by each element's exposed area fraction
+        (:mod:`hradio.exposure`), so that surfaces buried inside solids stay dark and their
+        share of the light lands on the exposed part (default True). False gives Hanrahan et
+        al.'s plain push.
+    final_gather : bool
+        After the refinement has converged, let every leaf gather over the links of its
+        ancestors with its own form factors (:mod:`hradio.hierarchy.final_gather`) and sweep
+        again (default True): leaf closure then holds in enclosures and elements do not inherit
+        their parent's geometry; where such a link is partly visible the leaf casts its own
+        ``n_rays`` shadow rays to the source.
+    closure : bool
+        Scale each leaf's cluster irradiance so that its sum of form factors, measured by a
+        furnace probe each time the links change, is 1 where the leaf is enclosed and at most 1
+        elsewhere, and cap element links where a leaf would amplify light by itself
+        (:mod:`hradio.hierarchy.closure`; default True).
+
+    Sweeps
+    ------
+    rtol : float
+        Stopping test of the sweeps (max relative change of B, default 1e-6).
+    max_iterations : int
+        Jacobi sweeps at most, over the whole solve (default 1000).
+    acceleration : {"anderson", None}
+        ``"anderson"`` (default) mixes each Jacobi sweep with the last few
+        (:mod:`hradio.solvers.acceleration`); None gives plain Jacobi sweeps.
+
+    Memory
+    ------
+    max_final_pairs : int, optional
+        (leaf, link) pairs the final gather may make (``BYTES_PER_FINAL_PAIR`` each); default:
+        what a quarter of the memory limit holds. Links with the fewest leaves below go first.
+    link_budget : int, optional
+        Stop refining once the links (element and cluster) exceed this count; the solution is
+        then completed with the links made so far and ``status`` is ``"budget"``. Default: as
+        many as the memory limit holds at ``BYTES_PER_LINK`` each.
+    memory_limit : int, optional
+        Bytes the links may use; default half the available memory, at most
+        ``DEFAULT_MEMORY_LIMIT``.
+    """
+
+    eps: float = DEFAULT_EPS
+    min_area: float | None = None
+    max_edge: float | None = None
+    max_refinements: int = 256
+    n_rays: int = 8
+    seed: int = 0
+    oracle: str = "bf"
+    clustering: bool | None = None
+    exposure: bool = True
+    final_gather: bool = True
+    closure: bool = True
+    rtol: float = 1e-6
+    max_iterations: int = 1000
+    acceleration: str | None = "anderson"
+    max_final_pairs: int | None = None
+    link_budget: int | None = None
+    memory_limit: int | None = None
+
+    def __post_init__(self):
+        from .state import check_stopping
+
+        if not self.eps > 0:
+            raise ValueError(f"eps must be > 0, got {self.eps!r}")
+        check_stopping(self.rtol, self.max_iterations)
+        if self.acceleration not in ACCELERATIONS:
+            raise ValueError(f"acceleration must be \"anderson\" or None, got {self.acceleration!r}")
+
+    def memory(self) -> int:
+        """The memory limit in bytes: ``memory_limit``, or half the available memory, at most
+        ``DEFAULT_MEMORY_LIMIT``."""
+        from .dense import available_memory
+
+        if self.memory_limit is not None:
+            return self.memory_limit
+        return min(available_memory() // 2, DEFAULT_MEMORY_LIMIT)
+
+    def budgets(self) -> tuple[int, int]:
+        """(link budget, final-gather pairs): the options' own, or what the memory limit holds."""
+        link_budget, max_final_pairs = self.link_budget, self.max_final_pairs
+        if link_budget is None or max_final_pairs is None:
+            limit = self.memory()
+            if link_budget is None:
+                link_budget = max(1000, int(limit / BYTES_PER_LINK))
+            if max_final_pairs is None:
+                max_final_pairs = max(0, int(limit / 4 / BYTES_PER_FINAL_PAIR))
+        return link_budget, max_final_pairs
+
+    def base_levels(self, scene: Scene, patches) -> np.ndarray | None:
+        """Subdivision level of every patch for the base mesh (``max_edge``), or None; refuses a
+        base mesh the memory limit cannot hold."""
+        if self.max_edge is None:
+            return None
+        from ..errors import MemoryBudgetError
+        from ..mesh import level_for_max_edge
+
+        levels = level_for_max_edge(scene, patches.triangle, self.max_edge)
+        n_base = int(np.sum(np.left_shift(np.int64(1), 2 * levels)))
+        limit = self.memory()
+        if n_base * BYTES_PER_BASE_LEAF > limit:
+            raise MemoryBudgetError(
+                f"max_edge {self.max_edge:g} makes a base mesh of {n_base} elements, about "
+                f"{n_base * BYTES_PER_BASE_LEAF / 2**30:.2f} GiB of element arrays, more than the "
+                f"{limit / 2**30:.2f} GiB allowed (memory_limit); use a larger max_edge, or none (the "
+                "refinement then makes the leaves it needs)")
+        return levels
+
+    def as_dict(self) -> dict:
+        """The options as a plain dict (what :attr:`hradio.Solution.options` records)."""
+        return dataclasses.asdict(self)
+
+
+def estimate(scene: Scene, *, eps: float = DEFAULT_EPS, clustering: bool | None = None) -> dict:
+    """Rough a-priori size of a hierarchical solve: patches, links and peak memory [GiB].
+
+    A model fitted to measured runs, not a bound: links ~ LINKS_PER_PATCH_AT_1E3 * patches *
+    (eps / 1e-3)^-LINKS_EPS_EXPONENT with clustering; without it the k (k - 1) initial links
+    come first."""
+    k = int(patches_of(scene).n_patches)
+    if clustering is None:
+        clustering = k > CLUSTER_MIN_PATCHES
+    links = LINKS_PER_PATCH_AT_1E3 * k * (eps / 1e-3) ** -LINKS_EPS_EXPONENT
+    if not clustering:
+        links = max(links, float(k) * (k - 1))
+    return {"patches": k, "links": links, "memory_gib": links * BYTES_PER_LINK / 2**30, "clustering": clustering}
