@@ -1,7 +1,7 @@
-"""Image and mesh files: OpenEXR (linear float32 radiance), PNG previews, PLY meshes.
+"""Output files: OpenEXR (linear float32 radiance), PNG previews, PLY meshes, text.
 
-Every writer is atomic: it writes a temporary file in the target's folder and renames it into
-place, so a failed run never leaves a half-written file behind.
+Every writer is atomic (:func:`atomic_path`): it writes a temporary file in the target's folder
+and renames it into place, so a failed run never leaves a half-written file behind.
 
 PNG previews apply an exposure of 2^``exposure`` to the linear radiance, then the sRGB transfer
 function (IEC 61966-2-1), then quantise to 8 bits.
@@ -19,7 +19,15 @@ import numpy as np
 
 @contextlib.contextmanager
 def atomic_path(path, suffix: str | None = None):
-    """Yield a temporary path beside ``path``; rename it onto ``path`` if the block succeeds."""
+    """Yield a temporary path beside ``path``; rename it onto ``path`` if the block succeeds.
+
+    The temporary file is made by :func:`tempfile.mkstemp` in ``path``'s folder (created if
+    missing), named ``.<name>.<random><suffix>`` (``suffix`` defaults to ``path``'s own). On
+    success it gets the mode a plain ``open`` would give (0666 less the umask, not mkstemp's
+    0600) and replaces ``path`` in one rename; if the block (or the rename) raises, the temporary
+    file is removed and ``path`` is left as it was. Every file hradio and its validation write
+    goes through here.
+    """
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix or path.suffix, dir=path.parent)
@@ -33,6 +41,13 @@ def atomic_path(path, suffix: str | None = None):
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+
+
+def write_text(path, text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` atomically (:func:`atomic_path`)."""
+    with atomic_path(path, ".tmp") as tmp:
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
 
 
 def _check_image(image) -> np.ndarray:

@@ -34,7 +34,6 @@ from __future__ import annotations
 import hashlib
 import math
 import os
-import tempfile
 import weakref
 from pathlib import Path
 
@@ -71,16 +70,11 @@ def _key(*parts) -> str:
 
 def _atomic_save(path: Path, **arrays) -> None:
     """Write an .npz next to ``path`` under a temporary name, then rename it into place."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
+    from hradio.io import atomic_path
+
+    with atomic_path(path, ".tmp") as tmp:
+        with open(tmp, "wb") as f:
             np.savez(f, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def _load(path: Path):

@@ -12,41 +12,19 @@ from __future__ import annotations
 import html
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from hradio.io import atomic_path, write_png, write_text
+
 from . import metrics as m
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def save_figure(figure, path: Path) -> None:
     """Save a matplotlib figure as PNG atomically."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".png")
-    os.close(fd)
-    try:
+    with atomic_path(path, ".png") as tmp:
         figure.savefig(tmp, format="png", dpi=100, bbox_inches="tight")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def save_heatmap(delta_e_map: np.ndarray, path: Path, *, title: str = "CIEDE2000") -> None:
@@ -76,8 +54,6 @@ def write_case_images(output_dir, name: str, image: np.ndarray, reference: np.nd
                       image_result: m.ImageMetrics) -> dict:
     """Write ``<name>-hradio.png``, ``<name>-reference.png`` and ``<name>-delta-e.png``;
     return role -> file name."""
-    from hradio.io import write_png
-
     output_dir = Path(output_dir)
     output_dir.mkdir(parents=True, exist_ok=True)
     exposure = math.log2(1.0 / image_result.white_level)
@@ -109,7 +85,7 @@ def write_metrics_json(path, results) -> None:
     """``metrics.json``: {"passed": all passed, "cases": [record per case]}."""
     records = [result_record(r) for r in results]
     payload = {"passed": all(r["passed"] for r in records), "cases": records}
-    _atomic_write_text(Path(path), json.dumps(payload, indent=2) + "\n")
+    write_text(path, json.dumps(payload, indent=2) + "\n")
 
 
 def _format(value) -> str:
@@ -180,4 +156,4 @@ def write_index_html(path, results) -> None:
             f"<table><tr><th>case</th><th></th><th>mean &Delta;E00</th><th>p95 &Delta;E00</th>"
             f"<th>relMSE</th><th>element mean</th><th>solve s</th></tr>{summary}</table>"
             f"{sections}</body></html>\n")
-    _atomic_write_text(Path(path), text)
+    write_text(path, text)

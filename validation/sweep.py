@@ -153,7 +153,9 @@ def _write(output_dir: Path, table: dict) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .report import _atomic_write_text, save_figure
+    from hradio.io import write_text
+
+    from .report import save_figure
 
     figure, axes = plt.subplots(figsize=(6.0, 4.5))
     series = []
@@ -177,4 +179,4 @@ def _write(output_dir: Path, table: dict) -> None:
     axes.grid(True, which="both", alpha=0.3)
     save_figure(figure, output_dir / "sweep.png")
     plt.close(figure)
-    _atomic_write_text(output_dir / "sweep.json", json.dumps(table, indent=2) + "\n")
+    write_text(output_dir / "sweep.json", json.dumps(table, indent=2) + "\n")
