@@ -1,4 +1,5 @@
-"""Output files: OpenEXR (linear float32 radiance), PNG previews, PLY meshes, text.
+"""Output files: OpenEXR (linear float32 radiance), PNG previews, PLY meshes, text, and the
+sanitiser that makes metadata JSON-serialisable (:func:`json_safe`).
 
 Every writer is atomic (:func:`atomic_path`): it writes a temporary file in the target's folder
 and renames it into place, so a failed run never leaves a half-written file behind.
@@ -10,6 +11,7 @@ function (IEC 61966-2-1), then quantise to 8 bits.
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import pathlib
 import tempfile
@@ -48,6 +50,35 @@ def write_text(path, text: str) -> None:
     with atomic_path(path, ".tmp") as tmp:
         with open(tmp, "w", encoding="utf-8") as f:
             f.write(text)
+
+
+def json_safe(value, *, keep_nonfinite: bool = False, other=str):
+    """``value`` as plain Python that :func:`json.dumps` takes: dicts (keys made ``str``), lists
+    and tuples (as lists) and numpy arrays (as nested lists) walked; numpy scalars to Python
+    numbers; str, int, float, bool and None kept; any other object to ``other(obj)``.
+
+    ``keep_nonfinite=False`` maps NaN and the infinities to None, so the JSON is strict (the
+    validation outputs); ``True`` keeps them, so metadata that ``json.dumps`` writes as ``NaN`` /
+    ``Infinity`` reads back the same (the solution file). ``other``: ``str`` (default) or
+    ``repr`` (the solution file keeps an option's repr).
+    """
+
+    def walk(x):
+        if isinstance(x, dict):
+            return {str(k): walk(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [walk(v) for v in x]
+        if isinstance(x, np.ndarray):
+            return walk(x.tolist())
+        if isinstance(x, np.generic):
+            return x.item()
+        if isinstance(x, float) and not keep_nonfinite and not math.isfinite(x):
+            return None
+        if isinstance(x, (str, int, float, bool)) or x is None:
+            return x
+        return other(x)
+
+    return walk(value)
 
 
 def _check_image(image) -> np.ndarray:

@@ -214,7 +214,7 @@ class Solution:
     # ------------------------------------------------------------------ files
     def save(self, path) -> None:
         """Write the solution (geometry, hierarchy, radiosity, stats, sensors) to one ``.npz``."""
-        from .io import atomic_path
+        from .io import atomic_path, json_safe
         from .sensors import describe_sensor
 
         sensors = self.sensor_descriptions
@@ -230,8 +230,8 @@ class Solution:
             "method": self.method,
             "status": self.status,
             "message": self.message,
-            "options": _jsonable(self.options),
-            "stats": _jsonable(self.stats),
+            "options": json_safe(self.options, keep_nonfinite=True, other=repr),
+            "stats": json_safe(self.stats, keep_nonfinite=True, other=repr),
             "sensors": sensors,
             "source": self.scene.source,
             "shapes": [dataclasses.asdict(s) for s in self.scene.shapes],
@@ -273,20 +273,6 @@ class Solution:
         else:
             values = np.repeat(self.exposed_radiosity, 3, axis=0)
         write_ply(path, verts, faces, values, exposure=exposure)
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, (str, int, float, bool)) or x is None:
-        return x
-    return repr(x)
 
 
 def load_solution(path) -> Solution:

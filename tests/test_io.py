@@ -52,3 +52,36 @@ def test_failed_write_leaves_no_file_and_no_temporary(tmp_path):
             raise RuntimeError("killed")
     assert [p.name for p in tmp_path.iterdir()] == ["c.txt"]
     assert target.read_text() == "old"
+
+
+class _Thing:
+    def __str__(self):
+        return "thing"
+
+    def __repr__(self):
+        return "Thing()"
+
+
+def test_json_safe_strict_and_round_trip():
+    # Expected: the default (validation's metrics.json) is strict JSON, non-finite floats as
+    # null and other objects as str; keep_nonfinite with repr (the solution file's metadata)
+    # keeps NaN and infinities, so json.dumps / json.loads round-trips them, and names objects
+    # by repr. Both walk dicts, tuples, numpy arrays and scalars the same way.
+    import json
+    import math
+
+    import numpy as np
+
+    from hradio.io import json_safe
+
+    value = {1: (np.float32(0.5), np.arange(3)), "f": [float("nan"), math.inf, 2.0],
+             "a": np.array([[1.5, -math.inf]]), "b": np.bool_(True), "o": _Thing(), "n": None}
+    strict = json_safe(value)
+    assert strict == {"1": [0.5, [0, 1, 2]], "f": [None, None, 2.0], "a": [[1.5, None]],
+                      "b": True, "o": "thing", "n": None}
+    json.dumps(strict, allow_nan=False)
+    kept = json_safe(value, keep_nonfinite=True, other=repr)
+    assert kept["o"] == "Thing()" and kept["a"] == [[1.5, -math.inf]]
+    back = json.loads(json.dumps(kept))
+    assert math.isnan(back["f"][0]) and back["f"][1:] == [math.inf, 2.0]
+    assert back["1"] == [0.5, [0, 1, 2]] and type(back["1"][1][0]) is int and back["b"] is True

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hradio.io import atomic_path, write_png, write_text
+from hradio.io import atomic_path, json_safe, write_png, write_text
 
 from . import metrics as m
 
@@ -68,8 +68,6 @@ def write_case_images(output_dir, name: str, image: np.ndarray, reference: np.nd
 
 def result_record(result) -> dict:
     """The JSON record of one CaseResult."""
-    from .runner import json_safe
-
     case = result.case
     return json_safe({
         "name": case.name, "scene": case.scene, "passed": result.passed,

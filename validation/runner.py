@@ -49,23 +49,6 @@ class CaseResult:
         return self.error is None and all(c["passed"] for c in self.checks.values())
 
 
-def json_safe(value):
-    """``value`` with numpy scalars/arrays turned into Python numbers/lists (for json.dump)."""
-    if isinstance(value, dict):
-        return {str(k): json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_safe(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return json_safe(value.tolist())
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, float) and not np.isfinite(value):
-        return None
-    if isinstance(value, (str, int, float, bool)) or value is None:
-        return value
-    return str(value)
-
-
 def load_case_scene(case: Case):
     """``hradio.load_scene`` of the case's scene with its film override applied."""
     import hradio
@@ -156,6 +139,7 @@ def run_case(case: Case, output_dir, *, method: str | None = None, progress: boo
     output_dir = Path(output_dir)
     try:
         import hradio
+        from hradio.io import json_safe
 
         clock = time.perf_counter()
         scene = load_case_scene(case)
