@@ -71,7 +71,7 @@ def json_safe(value, *, keep_nonfinite: bool = False, other=str):
         if isinstance(x, np.ndarray):
             return walk(x.tolist())
         if isinstance(x, np.generic):
-            return x.item()
+            return walk(x.item())
         if isinstance(x, float) and not keep_nonfinite and not math.isfinite(x):
             return None
         if isinstance(x, (str, int, float, bool)) or x is None:

@@ -74,7 +74,7 @@ def test_json_safe_strict_and_round_trip():
 
     from hradio.io import json_safe
 
-    value = {1: (np.float32(0.5), np.arange(3)), "f": [float("nan"), math.inf, 2.0],
+    value = {1: (np.float32(0.5), np.arange(3)), "f": [float("nan"), np.float64(math.inf), 2.0],
              "a": np.array([[1.5, -math.inf]]), "b": np.bool_(True), "o": _Thing(), "n": None}
     strict = json_safe(value)
     assert strict == {"1": [0.5, [0, 1, 2]], "f": [None, None, 2.0], "a": [[1.5, None]],
