@@ -22,6 +22,7 @@ from typing import Callable
 
 import numpy as np
 
+from ..registry import check_choice
 from .montecarlo import monte_carlo_form_factor
 from .occlusion import occluded_form_factor
 from .polygon import is_convex, newell_normal, validate_polygon
@@ -63,11 +64,9 @@ FORM_FACTOR_METHODS: dict[str, Callable] = {
 
 
 def validate_method(method: str, methods: dict = FORM_FACTOR_METHODS, what: str = "form factor") -> str:
-    """Return ``method`` if it names an entry of ``methods``, else raise a ValueError listing them."""
-    if not isinstance(method, str) or method not in methods:
-        valid = ", ".join(repr(m) for m in methods)
-        raise ValueError(f"Unknown {what} method {method!r}; valid methods are {valid}.")
-    return method
+    """Return ``method`` if it names an entry of ``methods``, else raise a ValueError listing them
+    (:func:`hradio.registry.check_choice`)."""
+    return check_choice(method, methods, f"{what} method")
 
 
 def _visibility_of(scene):

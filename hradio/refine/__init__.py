@@ -8,6 +8,7 @@
 
 from __future__ import annotations
 
+from ..registry import check_choice
 from .hanrahan1991 import BFOracle
 
 REFINE_ORACLES = {"bf": BFOracle}
@@ -19,6 +20,5 @@ def register_oracle(name: str, oracle_class) -> None:
 
 
 def get_oracle(name: str):
-    if name not in REFINE_ORACLES:
-        raise ValueError(f"unknown refinement oracle {name!r}; choose one of: {', '.join(sorted(REFINE_ORACLES))}")
-    return REFINE_ORACLES[name]()
+    """A new instance of the oracle registered as ``name`` (ValueError listing them if none is)."""
+    return REFINE_ORACLES[check_choice(name, REFINE_ORACLES, "refinement oracle")]()
