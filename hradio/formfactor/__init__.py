@@ -10,7 +10,8 @@
   triangles.
 
 Modules: ``pointpolygon`` (closed form), ``quadrature`` (adaptive area-to-area), ``kernels``
-(drjit), ``montecarlo``, ``occlusion``, ``rules`` (triangle quadrature), ``polygon``.
+(drjit), ``classification`` (which rule each pair of the kernels needs), ``montecarlo``,
+``occlusion``, ``rules`` (triangle quadrature), ``polygon``.
 """
 
 from .kernels import (

@@ -10,12 +10,13 @@ tangent plane, runs from the exit point to the entry point.
 ``triangle_form_factors`` gives the unoccluded F from receiver triangle i to source triangle i
 for n pairs, F_rs = 1/A_r int_{A_r} F_dA->s dA, the receiver integrated by quadrature:
 
-1. *Classification* (one drjit kernel, then ``np.nonzero`` per class): ``zero`` pairs (the
-   source has nothing above the receiver's plane or the receiver nothing in front of the
-   source's plane: coplanar, identical and back-facing pairs) get F = 0 exactly; ``far`` pairs
-   (the gap from the receiver's bounding sphere to the source triangle is at least
-   ``far_ratio`` receiver diameters), ``mid`` pairs (at least ``mid_ratio`` diameters) and
-   ``near`` pairs (all others: shared edges and corners, close neighbours).
+1. *Classification* (:mod:`hradio.formfactor.classification`: one drjit kernel, then
+   ``np.nonzero`` per class): ``zero`` pairs (the source has nothing above the receiver's plane
+   or the receiver nothing in front of the source's plane: coplanar, identical and back-facing
+   pairs) get F = 0 exactly; ``far`` pairs (the gap from the receiver's bounding sphere to the
+   source triangle is at least ``far_ratio`` receiver diameters), ``mid`` pairs (at least
+   ``mid_ratio`` diameters) and ``near`` pairs (all others: shared edges and corners, close
+   neighbours).
 2. *Rule kernel*: one drjit kernel over the gathered far pairs (Dunavant's degree-5 rule on the
    receiver, the closed form at each of its 7 points) and one over the mid pairs (the same rule
    on the receiver's 4 midpoint children, 28 points). The embedded degree-2 rule gives the error
@@ -49,22 +50,14 @@ compiles once per process and variant; drjit reuses it for every array size.
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 
 from ..backend import ensure_variant
+from .classification import FAR_RATIO, MID_RATIO, PairClasses, classify_corners
 from .polygon import clip_triangles
 from .quadrature import integrate_receiver
 from .rules import DUNAVANT_5, TriangleRule, subdivided
 
-#: Far pairs: gap (receiver's bounding sphere to the source triangle) >= FAR_RATIO x receiver
-#: diameter. The 7-point rule is then accurate to about 1e-6 relative (worst of random pairs:
-#: 8e-7 at 3, 1e-5 at 1.5).
-FAR_RATIO = 3.0
-#: Mid pairs: gap >= MID_RATIO x receiver diameter; the 28-point rule's worst error at 0.75 was
-#: 6e-7 relative on random pairs (3e-5 at 0.5).
-MID_RATIO = 1.0
 #: Receiver rule of mid pairs: Dunavant's degree-5 rule on the 4 midpoint children.
 MID_RULE = subdivided(DUNAVANT_5, 1)
 #: Relative tolerance of the adaptive near-pair quadrature (worst measured error on random
@@ -72,12 +65,6 @@ MID_RULE = subdivided(DUNAVANT_5, 1)
 NEAR_RTOL = 1e-5
 #: Absolute tolerance of the near-pair quadrature (form factors below it are not refined).
 NEAR_ATOL = 1e-12
-#: Heights within this fraction of the pair's size count as "on the plane".
-PLANE_TOLERANCE = 1e-10
-#: Class codes of :func:`classify_pairs`.
-ZERO, FAR, MID, NEAR = 0, 1, 2, 3
-#: Flag added to a class code when the receiver crosses the source's plane.
-CUT = 4
 
 
 def _types():
@@ -322,103 +309,9 @@ def _rule_arrays(rule: TriangleRule, Float):
     return _RULE_ARRAYS[key]
 
 
-@dataclasses.dataclass(frozen=True)
-class PairClasses:
-    """Indices (int64 arrays) of the pair classes of :func:`classify_pairs`.
-
-    ``cut`` lists the far and mid pairs whose receiver crosses the source's plane (their
-    receiver is clipped before the rule is applied); they also appear in ``far`` or ``mid``.
-    """
-
-    zero: np.ndarray
-    far: np.ndarray
-    mid: np.ndarray
-    near: np.ndarray
-    cut: np.ndarray
-
-
-def _max3(a, b, c):
-    import drjit as dr
-
-    return dr.maximum(dr.maximum(a, b), c)
-
-
-def _point_triangle_distance(p, t):
-    """Distance from points ``p`` to triangles ``t`` (three Vector3d): the distance to the plane
-    where ``p`` projects inside the triangle, else to the nearest of its edges."""
-    import drjit as dr
-
-    n = dr.cross(t[1] - t[0], t[2] - t[0])
-    nn = dr.squared_norm(n)
-    inside = nn > 0
-    for i in range(3):  # p's projection on the inner side of every edge
-        a, b = t[i], t[(i + 1) % 3]
-        inside &= dr.dot(dr.cross(b - a, p - a), n) >= 0
-    plane = dr.abs(dr.dot(p - t[0], n)) / dr.sqrt(dr.select(nn > 0, nn, 1))
-    edge = None
-    for i in range(3):  # nearest point of each edge
-        a, b = t[i], t[(i + 1) % 3]
-        ab = b - a
-        ll = dr.squared_norm(ab)
-        u = dr.clip(dr.dot(p - a, ab) / dr.select(ll > 0, ll, 1), 0, 1)
-        d = dr.norm(p - dr.fma(ab, u, a))
-        edge = d if edge is None else dr.minimum(edge, d)
-    return dr.select(inside, plane, edge)
-
-
-def _classify_dr(r, s, far_ratio, mid_ratio):
-    """Class code per pair (ZERO, FAR, MID, NEAR, plus CUT) from corner lists of Vector3d."""
-    import drjit as dr
-
-    n_r = dr.cross(r[1] - r[0], r[2] - r[0])
-    n_s = dr.cross(s[1] - s[0], s[2] - s[0])
-    len_r, len_s = dr.norm(n_r), dr.norm(n_s)
-    n_r = dr.select(len_r > 0, n_r / len_r, 0)
-    n_s = dr.select(len_s > 0, n_s / len_s, 0)
-    c_r, c_s = (r[0] + r[1] + r[2]) / 3, (s[0] + s[1] + s[2]) / 3
-    rad_r = dr.sqrt(_max3(*(dr.squared_norm(v - c_r) for v in r)))
-    rad_s = dr.sqrt(_max3(*(dr.squared_norm(v - c_s) for v in s)))
-    tol = PLANE_TOLERANCE * dr.maximum(rad_r, rad_s)
-    h_s = [dr.dot(v - r[0], n_r) for v in s]  # source corners above the receiver's plane
-    h_r = [dr.dot(v - s[0], n_s) for v in r]  # receiver corners in front of the source's plane
-    zero = (_max3(*h_s) <= tol) | (_max3(*h_r) <= tol) | (len_r == 0) | (len_s == 0)
-    cut = -_max3(*(-h for h in h_r)) < -tol  # some receiver corner behind the source's plane
-    # gap: a lower bound of the distance from every receiver point to the source triangle, the
-    # distance that sets how smooth F_dA->s is over the receiver (the source's size does not
-    # enter: it is integrated in closed form). The receiver's bounding sphere to the triangle,
-    # or where the source lies wholly above the receiver's plane its lowest corner's height
-    # (the receiver lies in that plane). (The gap between the two bounding spheres, used
-    # before, made a small receiver within a large source's sphere "near" however far it was
-    # from the source itself: 5% of the Cornell box's final-gather pairs, half of its time.)
-    gap = dr.maximum(_point_triangle_distance(c_r, s) - rad_r, -_max3(*(-h for h in h_s)))
-    UInt32 = dr.uint32_array_t(type(len_r))
-    code = dr.full(UInt32, NEAR, dr.width(gap))
-    code = dr.select(gap >= mid_ratio * 2 * rad_r, MID, code)
-    code = dr.select(gap >= far_ratio * 2 * rad_r, FAR, code)
-    code = dr.select(cut, code | CUT, code)
-    return dr.select(zero, ZERO, code)
-
-
 def _pair_corners(rv: np.ndarray, sv: np.ndarray):
     """The six corner arrays (receiver 0-2, source 0-2) of all pairs as mi.Vector3d."""
     return [*_triangle_vecs(rv), *_triangle_vecs(sv)]
-
-
-def _classes_of(corners, far_ratio: float, mid_ratio: float) -> PairClasses:
-    import drjit as dr
-    import mitsuba as mi
-
-    code = _classify_dr(
-        corners[:3],
-        corners[3:],
-        dr.opaque(mi.Float64, far_ratio),
-        dr.opaque(mi.Float64, mid_ratio),
-    )
-    dr.eval(code)
-    code = code.numpy()
-    kind = code & ~np.uint32(CUT)
-    cut = ((code & CUT) != 0) & ((kind == FAR) | (kind == MID))
-    return PairClasses(*(np.nonzero(m)[0] for m in (kind == ZERO, kind == FAR, kind == MID, kind == NEAR, cut)))
 
 
 def classify_pairs(
@@ -428,10 +321,11 @@ def classify_pairs(
     far_ratio: float = FAR_RATIO,
     mid_ratio: float = MID_RATIO,
 ) -> PairClasses:
-    """Split pairs into zero / far / mid / near (see the module docstring); one drjit kernel."""
+    """Split pairs into zero / far / mid / near (:mod:`hradio.formfactor.classification`);
+    one drjit kernel."""
     rv = _as_triangles(receivers, "receivers")
     sv = _as_triangles(sources, "sources")
-    return _classes_of(_pair_corners(rv, sv), far_ratio, mid_ratio)
+    return classify_corners(_pair_corners(rv, sv), far_ratio, mid_ratio)
 
 
 def _as_triangles(a, name: str) -> np.ndarray:
@@ -574,7 +468,7 @@ def _form_factors(corners, corners_at, arrays_at, n, *, rule, far_ratio, mid_rat
     given as ``corners`` (six mi.Vector3d), ``corners_at(index)`` (the same for a mi.UInt32
     subset) and ``arrays_at(idx)`` (numpy (k, 3, 3) receiver and source corners of a subset)."""
     f, err = np.zeros(n), np.zeros(n)
-    classes = _classes_of(corners, far_ratio, mid_ratio)
+    classes = classify_corners(corners, far_ratio, mid_ratio)
     is_cut = np.zeros(n, bool)
     is_cut[classes.cut] = True
 
