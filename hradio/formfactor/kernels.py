@@ -368,15 +368,8 @@ def _front_pieces(rv: np.ndarray, sv: np.ndarray):
     return pieces, owner, weights
 
 
-def triangle_form_factors_with_error(
-    receiver_vertices,
-    source_vertices,
-    *,
-    rule: TriangleRule = DUNAVANT_5,
-    far_ratio: float = FAR_RATIO,
-    mid_ratio: float = MID_RATIO,
-    near_rtol: float = NEAR_RTOL,
-) -> tuple[np.ndarray, np.ndarray]:
+def triangle_form_factors_with_error(receiver_vertices, source_vertices,
+                                     **options) -> tuple[np.ndarray, np.ndarray]:
     """Unoccluded form factors of n triangle pairs and an error estimate for each.
 
     Parameters
@@ -419,26 +412,17 @@ def triangle_form_factors_with_error(
     def corners_at(index):
         return [dr.gather(type(c), c, index) for c in corners]
 
-    return _form_factors(corners, corners_at, lambda idx: (rv[idx], sv[idx]), rv.shape[0],
-                         rule=rule, far_ratio=far_ratio, mid_ratio=mid_ratio, near_rtol=near_rtol)
+    return _form_factors(corners, corners_at, lambda idx: (rv[idx], sv[idx]), rv.shape[0], **options)
 
 
-def node_form_factors_with_error(
-    node_vertices,
-    receiver,
-    source,
-    *,
-    rule: TriangleRule = DUNAVANT_5,
-    far_ratio: float = FAR_RATIO,
-    mid_ratio: float = MID_RATIO,
-    near_rtol: float = NEAR_RTOL,
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`triangle_form_factors_with_error` of the pairs ``node_vertices[receiver[i]]`` <-
-    ``node_vertices[source[i]]``, the same values bit for bit, with the corners gathered inside
-    the kernels from one upload of ``node_vertices`` (m, 3, 3) instead of two (n, 3, 3) arrays
-    made and copied per call: for the hierarchy's links and final-gather pairs, many pairs over
-    few nodes, building those arrays cost more than the kernels (measured: 0.8 s of numpy
-    gathers against 0.4 s of kernels for the Cornell box's 3.5M final-gather pairs)."""
+def node_form_factors_with_error(node_vertices, receiver, source, **options) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`triangle_form_factors_with_error` (the same options) of the pairs
+    ``node_vertices[receiver[i]]`` <- ``node_vertices[source[i]]``, the same values bit for bit,
+    with the corners gathered inside the kernels from one upload of ``node_vertices`` (m, 3, 3)
+    instead of two (n, 3, 3) arrays made and copied per call: for the hierarchy's links and
+    final-gather pairs, many pairs over few nodes, building those arrays cost more than the
+    kernels (measured: 0.8 s of numpy gathers against 0.4 s of kernels for the Cornell box's 3.5M
+    final-gather pairs)."""
     import drjit as dr
     import mitsuba as mi
 
@@ -459,14 +443,17 @@ def node_form_factors_with_error(
         return [v for e in ends for v in _gathered(flat, e if index is None else dr.gather(mi.UInt32, e, index), 3)]
 
     return _form_factors(corners_at(), corners_at, lambda idx: (V[receiver[idx]], V[source[idx]]),
-                         receiver.shape[0], rule=rule, far_ratio=far_ratio, mid_ratio=mid_ratio,
-                         near_rtol=near_rtol)
+                         receiver.shape[0], **options)
 
 
-def _form_factors(corners, corners_at, arrays_at, n, *, rule, far_ratio, mid_ratio, near_rtol):
+def _form_factors(corners, corners_at, arrays_at, n, *, rule: TriangleRule = DUNAVANT_5,
+                  far_ratio: float = FAR_RATIO, mid_ratio: float = MID_RATIO,
+                  near_rtol: float = NEAR_RTOL):
     """The classification and the rules of :func:`triangle_form_factors_with_error` over n pairs
     given as ``corners`` (six mi.Vector3d), ``corners_at(index)`` (the same for a mi.UInt32
-    subset) and ``arrays_at(idx)`` (numpy (k, 3, 3) receiver and source corners of a subset)."""
+    subset) and ``arrays_at(idx)`` (numpy (k, 3, 3) receiver and source corners of a subset).
+    Its keyword options, with their defaults, are those of the two public pair functions, which
+    pass theirs through."""
     f, err = np.zeros(n), np.zeros(n)
     classes = classify_corners(corners, far_ratio, mid_ratio)
     is_cut = np.zeros(n, bool)

@@ -104,17 +104,9 @@ def form_factor_with_error(
     )
 
 
-def form_factor(
-    receiver,
-    source,
-    *,
-    method: str = "analytic",
-    scene=None,
-    samples: int = DEFAULT_SAMPLES,
-    seed: int = 0,
-    rtol: float = REFERENCE_RTOL,
-) -> float:
-    """Form factor from polygon ``receiver`` to polygon ``source`` (dimensionless, in [0, 1]).
+def form_factor(receiver, source, **options) -> float:
+    """Form factor from polygon ``receiver`` to polygon ``source`` (dimensionless, in [0, 1]):
+    :func:`form_factor_with_error` without the error; the keyword options are its own.
 
     Parameters
     ----------
@@ -135,6 +127,4 @@ def form_factor(
     rtol : float, default 1e-9
         Relative tolerance of the analytic quadrature.
     """
-    return form_factor_with_error(
-        receiver, source, method=method, scene=scene, samples=samples, seed=seed, rtol=rtol
-    )[0]
+    return form_factor_with_error(receiver, source, **options)[0]
