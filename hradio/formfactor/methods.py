@@ -22,6 +22,7 @@ from typing import Callable
 
 import numpy as np
 
+from ..registry import check_choice
 from .montecarlo import monte_carlo_form_factor
 from .occlusion import occluded_form_factor
 from .polygon import is_convex, newell_normal, validate_polygon
@@ -63,11 +64,9 @@ FORM_FACTOR_METHODS: dict[str, Callable] = {
 
 
 def validate_method(method: str, methods: dict = FORM_FACTOR_METHODS, what: str = "form factor") -> str:
-    """Return ``method`` if it names an entry of ``methods``, else raise a ValueError listing them."""
-    if not isinstance(method, str) or method not in methods:
-        valid = ", ".join(repr(m) for m in methods)
-        raise ValueError(f"Unknown {what} method {method!r}; valid methods are {valid}.")
-    return method
+    """Return ``method`` if it names an entry of ``methods``, else raise a ValueError listing them
+    (:func:`hradio.registry.check_choice`)."""
+    return check_choice(method, methods, f"{what} method")
 
 
 def _visibility_of(scene):
@@ -105,17 +104,9 @@ def form_factor_with_error(
     )
 
 
-def form_factor(
-    receiver,
-    source,
-    *,
-    method: str = "analytic",
-    scene=None,
-    samples: int = DEFAULT_SAMPLES,
-    seed: int = 0,
-    rtol: float = REFERENCE_RTOL,
-) -> float:
-    """Form factor from polygon ``receiver`` to polygon ``source`` (dimensionless, in [0, 1]).
+def form_factor(receiver, source, **options) -> float:
+    """Form factor from polygon ``receiver`` to polygon ``source`` (dimensionless, in [0, 1]):
+    :func:`form_factor_with_error` without the error; the keyword options are its own.
 
     Parameters
     ----------
@@ -136,6 +127,4 @@ def form_factor(
     rtol : float, default 1e-9
         Relative tolerance of the analytic quadrature.
     """
-    return form_factor_with_error(
-        receiver, source, method=method, scene=scene, samples=samples, seed=seed, rtol=rtol
-    )[0]
+    return form_factor_with_error(receiver, source, **options)[0]
