@@ -133,7 +133,7 @@ def _render(args):
         t = time.perf_counter()
         image = solution.render(k, mode=args.mode, spp=args.spp, progress=not args.quiet)
         timings[f"render sensor {k}"] = time.perf_counter() - t
-        path = out if len(sensors) == 1 else out.with_name(f"{out.stem}_{k}{out.suffix}")
+        path = out if args.sensor != "all" else out.with_name(f"{out.stem}_{k}{out.suffix}")
         hradio.write_exr(path, image)
         print(f"wrote {path} ({image.shape[1]} x {image.shape[0]})", file=sys.stderr)
         if args.png:

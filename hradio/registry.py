@@ -1,7 +1,7 @@
 """Checking a name against a registry: the one place that says which names a dict accepts.
 
 hradio picks its solvers, form factor methods and refinement oracles by name from dicts
-(``hradio.solve.SOLVE_METHODS``, ``hradio.formfactor.FORM_FACTOR_METHODS``,
+(``hradio.solvers.SOLVE_METHODS``, ``hradio.formfactor.FORM_FACTOR_METHODS``,
 ``hradio.refine.REFINE_ORACLES``). A misspelt name should fail at once with a ValueError that
 lists what would have worked, worded the same for every registry; :func:`check_choice` does it.
 """

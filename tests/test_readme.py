@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import importlib
 import re
-import runpy
 import shlex
+import subprocess
 import sys
 from pathlib import Path
 
@@ -65,7 +65,7 @@ def test_command_line_examples_run_as_written(scratch):
     assert (scratch / "cbox.png").is_file() and (scratch / "again_0.exr").is_file()
 
 
-def test_validation_and_benchmark_commands_parse(monkeypatch):
+def test_validation_and_benchmark_commands_parse():
     from validation.__main__ import parser
 
     lines = [line for line in _commands("sh") if line.startswith("python ")]
@@ -74,12 +74,9 @@ def test_validation_and_benchmark_commands_parse(monkeypatch):
     assert validation and benchmarks, lines
     for args in validation:
         parser().parse_args(args)  # exits (SystemExit) on an unknown command, flag or case
-    for script in benchmarks:
-        assert (ROOT / script).is_file(), script
-        monkeypatch.setattr(sys, "argv", [script, "--help"])
-        with pytest.raises(SystemExit) as stop:
-            runpy.run_path(str(ROOT / script), run_name="__main__")
-        assert stop.value.code == 0, script
+    for script in benchmarks:  # as the README runs them, from the repository root
+        done = subprocess.run([sys.executable, script, "--help"], cwd=ROOT, capture_output=True, text=True)
+        assert done.returncode == 0, (script, done.stderr[-2000:])
 
 
 def test_quick_start_test_command_is_what_ci_runs():

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import inspect
 
+from ..registry import check_choice
 from .dense import solve_dense
 from .hierarchical import solve_hierarchical
 
@@ -19,17 +20,10 @@ SOLVE_METHODS = {"hierarchical": solve_hierarchical, "dense": solve_dense}
 DEFAULT_METHOD = "hierarchical"
 
 
-def validate_method(method: str, methods: dict, what: str = "method") -> str:
-    """Return ``method`` if it names an entry of ``methods``, else raise a helpful ValueError."""
-    if method not in methods:
-        raise ValueError(f"unknown {what} {method!r}; choose one of: {', '.join(sorted(methods))}")
-    return method
-
-
 def option_names(method: str) -> frozenset:
     """The keyword options the solver of ``method`` takes: its keyword-only parameters and the
     fields of its options class (``solver.options_class``, where it has one)."""
-    solver = SOLVE_METHODS[validate_method(method, SOLVE_METHODS)]
+    solver = SOLVE_METHODS[check_choice(method, SOLVE_METHODS, "method")]
     params = inspect.signature(solver).parameters.values()
     names = {p.name for p in params if p.kind is inspect.Parameter.KEYWORD_ONLY}
     options_class = getattr(solver, "options_class", None)
@@ -53,5 +47,5 @@ def solve(scene, method: str | None = None, **options):
     -------
     hradio.Solution
     """
-    method = validate_method(method or DEFAULT_METHOD, SOLVE_METHODS)
+    method = check_choice(method or DEFAULT_METHOD, SOLVE_METHODS, "method")
     return SOLVE_METHODS[method](scene, **options)
