@@ -1,0 +1,227 @@
+"""Materials: every Mitsuba BSDF mapped to a diffuse albedo per side, or the shape removed.
+
+Radiosity transports light between Lambertian surfaces only, so each side of a shape gets one
+diffuse albedo rho (dimensionless, per RGB channel, clamped to [0, MAX_REFLECTANCE]): a constant,
+or a Mitsuba texture (kept as is when already in [0, 1), else baked mapped and clamped). Under
+``non_diffuse="albedo"`` the mapping is:
+
+- ``diffuse``: its ``reflectance``;
+- ``twosided``: front and back mapped each by its own BSDF (a dielectric back reflects 0, a
+  dielectric front removes the shape);
+- ``plastic`` / ``roughplastic``: ``diffuse_reflectance``;
+- ``principled``: ``base_color * (1 - metallic)``;
+- ``conductor`` / ``roughconductor``: :data:`CONDUCTOR_ALBEDO`;
+- ``dielectric`` / ``thindielectric`` / ``roughdielectric``: the shape is removed (radiosity
+  cannot transmit);
+- ``mask`` / ``bumpmap`` / ``normalmap``: the nested BSDF's mapping;
+- anything else: :data:`UNKNOWN_BSDF_ALBEDO`.
+
+Every mapping other than plain ``diffuse`` is lossy and reported. Source: the Mitsuba 3 BSDF plugin
+reference (https://mitsuba.readthedocs.io/en/stable/src/generated/plugins_bsdfs.html).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from .plugins import BSDF_TYPES, child_objects, plugin_name
+from .textures import bake, constant_value, eval_texture, texture_grid, texture_name
+
+#: Valid values of ``load_scene(non_diffuse=...)``.
+NON_DIFFUSE_POLICIES = ("albedo", "error")
+
+#: Largest reflectance kept. rho = 1 in a closed scene makes I - rho F singular (light is never
+#: absorbed), so any channel >= 1 (or < 0, or non-finite) is clamped to [0, MAX_REFLECTANCE].
+MAX_REFLECTANCE = 0.999
+
+#: Grey albedo given to ``conductor`` / ``roughconductor`` under ``non_diffuse="albedo"``: a metal
+#: has no diffuse lobe, and a radiosity solver can only keep its energy as diffuse reflection;
+#: 0.5 is a stated, neutral choice (not a measured value).
+CONDUCTOR_ALBEDO = 0.5
+
+#: Grey albedo given to any BSDF type hradio has no mapping for (with a warning).
+UNKNOWN_BSDF_ALBEDO = 0.5
+
+#: BSDFs that only perturb or mask a nested BSDF: mapped as that nested BSDF.
+_WRAPPERS = ("mask", "bumpmap", "normalmap")
+#: BSDFs that transmit: their shapes are removed.
+_DIELECTRICS = ("dielectric", "thindielectric", "roughdielectric")
+
+
+@dataclasses.dataclass(eq=False)
+class Albedo:
+    """The diffuse albedo of one side of one shape: a constant RGB or a Mitsuba texture.
+
+    The same object is evaluated by hradio and exported by :meth:`Scene.to_mitsuba_dict`, so the
+    path-traced reference sees exactly the reflectance hradio solved with.
+    """
+
+    #: (3,) constant RGB, or None when textured.
+    value: np.ndarray | None
+    #: mitsuba.Texture when textured (already mapped and clamped), else None.
+    texture: object = None
+    #: Words for warnings and summaries.
+    text: str = ""
+
+    def eval(self, uv: np.ndarray, p: np.ndarray, n: np.ndarray) -> np.ndarray:
+        """(m, 3) albedo at m points (uv (m, 2), positions p and normals n (m, 3))."""
+        if self.texture is None:
+            return np.broadcast_to(self.value, (uv.shape[0], 3)).copy()
+        return eval_texture(self.texture, uv, p, n)
+
+    def mitsuba_value(self):
+        """What a ``diffuse`` BSDF's ``reflectance`` entry of a load_dict dict should hold."""
+        if self.texture is not None:
+            return self.texture
+        return {"type": "rgb", "value": [float(c) for c in self.value]}
+
+
+def _clamp(values: np.ndarray) -> np.ndarray:
+    v = np.nan_to_num(np.asarray(values, dtype=np.float64), nan=0.0, posinf=MAX_REFLECTANCE,
+                      neginf=0.0)
+    return np.clip(v, 0.0, MAX_REFLECTANCE)
+
+
+def _out_of_range(values: np.ndarray) -> bool:
+    return bool(np.any(~np.isfinite(values)) or np.any(values >= 1.0) or np.any(values < 0.0))
+
+
+def _fmt(v) -> str:
+    return "(" + ", ".join(f"{float(c):.6g}" for c in np.ravel(v)) + ")"
+
+
+def _albedo(texture, what: str, metallic=None) -> tuple[Albedo, list]:
+    """The (clamped) albedo ``texture * (1 - metallic)``, and the clamp notes (without the shape).
+
+    Constant inputs give a constant; a spatially varying texture is kept as is when the mapping
+    is the identity and its values lie in [0, 1), else baked (mapped and clamped) into a float
+    bitmap on the texture's own texel grid.
+    """
+    varying = texture.is_spatially_varying() or (
+        metallic is not None and metallic.is_spatially_varying())
+    notes: list = []
+    if not varying:
+        value = constant_value(texture)
+        if metallic is not None:
+            value = value * (1.0 - constant_value(metallic)[0])
+        if _out_of_range(value):
+            clamped = _clamp(value)
+            notes.append(f"reflectance {_fmt(value)} clamped to {_fmt(clamped)} "
+                         f"(MAX_REFLECTANCE = {MAX_REFLECTANCE})")
+            value = clamped
+        return Albedo(value=value, text=f"{what} {_fmt(value)}"), notes
+    grid_source = texture if texture.is_spatially_varying() else metallic
+    uv, shape, to_uv, filter_type = texture_grid(grid_source)
+    values = eval_texture(texture, uv)
+    if metallic is not None:
+        values = values * (1.0 - eval_texture(metallic, uv)[:, :1])
+    name = texture_name(texture)
+    if metallic is None and not _out_of_range(values):
+        return Albedo(value=None, texture=texture,
+                       text=f"{what} texture {name!r} (mean {_fmt(values.mean(axis=0))})"), notes
+    if _out_of_range(values):
+        bad = values[~np.all(np.isfinite(values) & (values >= 0) & (values < 1), axis=1)]
+        notes.append(f"texture {name!r}: {bad.shape[0]} texel(s) outside [0, 1) (max "
+                     f"{_fmt(np.nanmax(np.where(np.isfinite(bad), bad, np.nan), axis=0))}) clamped "
+                     f"to [0, {MAX_REFLECTANCE}] (MAX_REFLECTANCE)")
+    values = _clamp(values)
+    baked = bake(values, shape, to_uv, filter_type)
+    suffix = " * (1 - metallic)" if metallic is not None else ""
+    return Albedo(value=None, texture=baked,
+                   text=f"{what} texture {name!r}{suffix}, baked {shape[1]}x{shape[0]} "
+                        f"(mean {_fmt(values.mean(axis=0))})"), notes
+
+
+
+@dataclasses.dataclass
+class _Side:
+    bsdf_type: str
+    mapping: str
+    albedo: Albedo | None  # None: removed (dielectric)
+    lossy: bool
+    notes: list
+
+
+def _map_side(bsdf, non_diffuse: str) -> _Side:
+    """Map one (non-twosided) BSDF to a diffuse albedo; see load_scene."""
+    kind = plugin_name(bsdf, BSDF_TYPES)
+    children = child_objects(bsdf)
+    if kind in _WRAPPERS and "nested_bsdf" in children:
+        inner = _map_side(children["nested_bsdf"], non_diffuse)
+        return _Side(inner.bsdf_type, f"{kind} dropped, {inner.mapping}", inner.albedo, True,
+                     inner.notes)
+    if kind == "diffuse":
+        albedo, notes = _albedo(children["reflectance"], "reflectance")
+        return _Side(kind, "diffuse", albedo, False, notes)
+    if kind in ("plastic", "roughplastic"):
+        albedo, notes = _albedo(children["diffuse_reflectance"], "diffuse_reflectance")
+        return _Side(kind, f"albedo: diffuse_reflectance of {kind}", albedo, True, notes)
+    if kind == "principled":
+        albedo, notes = _albedo(children["base_color"], "base_color * (1 - metallic)",
+                                metallic=children.get("metallic"))
+        return _Side(kind, "albedo: base_color * (1 - metallic) of principled", albedo, True,
+                     notes)
+    if kind in ("conductor", "roughconductor"):
+        value = np.full(3, CONDUCTOR_ALBEDO)
+        return _Side(kind, f"albedo: CONDUCTOR_ALBEDO = {CONDUCTOR_ALBEDO} for {kind}",
+                     Albedo(value=value, text=f"grey {CONDUCTOR_ALBEDO} (CONDUCTOR_ALBEDO)"),
+                     True, [])
+    if kind in _DIELECTRICS:
+        return _Side(kind, f"removed: {kind} (radiosity cannot transmit)", None, True, [])
+    value = np.full(3, UNKNOWN_BSDF_ALBEDO)
+    return _Side(kind, f"albedo: UNKNOWN_BSDF_ALBEDO = {UNKNOWN_BSDF_ALBEDO} for unmapped {kind}",
+                 Albedo(value=value, text=f"grey {UNKNOWN_BSDF_ALBEDO} (UNKNOWN_BSDF_ALBEDO)"),
+                 True, [])
+
+
+@dataclasses.dataclass
+class _Mapping:
+    bsdf_type: str
+    mapping: str
+    twosided: bool
+    front: _Side
+    back: _Side | None
+
+    @property
+    def removed(self) -> bool:
+        return self.front.albedo is None
+
+    @property
+    def lossy(self) -> bool:
+        return self.front.lossy or (self.back is not None and self.back.lossy)
+
+
+def map_bsdf(bsdf, non_diffuse: str) -> _Mapping:
+    if plugin_name(bsdf, BSDF_TYPES) == "twosided":
+        children = child_objects(bsdf)
+        front_bsdf = children["brdf_0"]
+        back_bsdf = children.get("brdf_1", front_bsdf)
+        front = _map_side(front_bsdf, non_diffuse)
+        back = front if back_bsdf is front_bsdf else _map_side(back_bsdf, non_diffuse)
+        mapping = front.mapping if back is front else f"front {front.mapping}; back {back.mapping}"
+        if back.albedo is None and front.albedo is not None:
+            back = _Side(back.bsdf_type, back.mapping, Albedo(np.zeros(3), text="0"), True, [])
+        return _Mapping(front.bsdf_type, mapping, True, front, back)
+    front = _map_side(bsdf, non_diffuse)
+    return _Mapping(front.bsdf_type, front.mapping, False, front, None)
+
+
+def _diffuse_dict(albedo: Albedo) -> dict:
+    """A ``diffuse`` BSDF entry of a load_dict dict with ``albedo`` as its reflectance."""
+    return {"type": "diffuse", "reflectance": albedo.mitsuba_value()}
+
+
+def mapped_bsdf(mapping):
+    """The Mitsuba diffuse BSDF of a mapping (None when removed): what the reference renders."""
+    import mitsuba as mi
+
+    if mapping.removed:
+        return None
+    bsdf = _diffuse_dict(mapping.front.albedo)
+    if mapping.twosided:
+        bsdf = {"type": "twosided", "front": bsdf}
+        if mapping.back is not mapping.front:
+            bsdf["back"] = _diffuse_dict(mapping.back.albedo)
+    return mi.load_dict(bsdf)
