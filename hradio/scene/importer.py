@@ -15,8 +15,11 @@ in :attr:`Scene.warnings`; what cannot be imported faithfully raises
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import pathlib
+import sys
+import typing
 import warnings as _warnings
 
 import numpy as np
@@ -147,6 +150,70 @@ def _to_world(shape) -> list:
     return np.array(m, dtype=np.float64).reshape(4, 4).tolist()
 
 
+class _Record(typing.NamedTuple):
+    """One Mitsuba shape as the import carries it from step to step."""
+
+    index: int
+    name: str
+    #: Plugin type (a value of SHAPE_KINDS).
+    kind: str
+    shape: object
+    #: The mapping of the shape's BSDF (:func:`.materials.map_bsdf`).
+    mapping: object
+    #: The mapped diffuse Mitsuba BSDF (:func:`.materials.mapped_bsdf`), shared by the shapes that
+    #: share the original BSDF; None when removed.
+    mapped: object
+
+
+@dataclasses.dataclass
+class _Parts:
+    """What the import has assembled so far: the per-triangle rows of every kept shape, and per
+    shape (kept or removed) what :class:`Scene` keeps for export (None when removed)."""
+
+    infos: list = dataclasses.field(default_factory=list)
+    vertices: list = dataclasses.field(default_factory=list)
+    uvs: list = dataclasses.field(default_factory=list)
+    shape_index: list = dataclasses.field(default_factory=list)
+    reflectance: list = dataclasses.field(default_factory=list)
+    emission: list = dataclasses.field(default_factory=list)
+    albedos: list = dataclasses.field(default_factory=list)
+    bsdfs: list = dataclasses.field(default_factory=list)
+    geometries: list = dataclasses.field(default_factory=list)
+    radiances: list = dataclasses.field(default_factory=list)
+    #: First triangle row of the next kept shape.
+    start: int = 0
+    any_emitter: bool = False
+
+    def skip(self) -> None:
+        """A removed shape: no triangles, and None for each of its export objects."""
+        for per_shape in (self.albedos, self.bsdfs, self.geometries, self.radiances):
+            per_shape.append(None)
+
+    def add(self, info, tris, uvs, rho, e, albedos, bsdf, geometry, radiance) -> None:
+        """A kept shape's n triangles: the next n rows, and its export objects."""
+        n = len(tris)
+        info.triangle_range = (self.start, self.start + n)
+        self.start += n
+        self.vertices.append(tris)
+        self.uvs.append(uvs)
+        self.shape_index.append(np.full(n, info.index, dtype=np.int32))
+        self.reflectance.append(rho)
+        self.emission.append(e)
+        self.albedos.append(albedos)
+        self.bsdfs.append(bsdf)
+        self.geometries.append(geometry)
+        self.radiances.append(radiance)
+
+    def scene(self, sensors, source, warnings) -> Scene:
+        return Scene(
+            vertices=np.concatenate(self.vertices), uvs=np.concatenate(self.uvs),
+            shape_index=np.concatenate(self.shape_index),
+            reflectance=np.concatenate(self.reflectance),
+            emission=np.concatenate(self.emission), shapes=self.infos, sensors=sensors,
+            source=source, warnings=warnings, _bsdfs=self.bsdfs, _albedos=self.albedos,
+            _geometry=self.geometries, _radiance=self.radiances,
+        )
+
 
 class _Importer:
     """One import: loops over shapes only; every per-triangle step is a whole-array numpy or
@@ -161,12 +228,40 @@ class _Importer:
         self.warnings: list = []
         self.where = f" in {path}" if path else ""
 
-    def warn(self, text: str) -> None:
+    def warn(self, text: str, frames_above_run: int = 2) -> None:
+        """Keep ``text`` for :attr:`Scene.warnings` and issue it as a :class:`HradioWarning`
+        attributed to the frame ``frames_above_run`` above :meth:`run` (2: load_scene's caller),
+        however deep below run the step that warns sits."""
         self.warnings.append(text)
-        _warnings.warn(text, HradioWarning, stacklevel=4)
+        frame, level = sys._getframe(1), 2
+        while frame is not None and frame.f_code is not _Importer.run.__code__:
+            frame, level = frame.f_back, level + 1
+        _warnings.warn(text, HradioWarning, stacklevel=level + frames_above_run)
 
-    # ------------------------------------------------------------ emitters
+    # ------------------------------------------------------------ the import's steps
+    def run(self) -> Scene:
+        """Emitters checked, BSDFs mapped, geometry built for every shape; then each shape's
+        degenerate triangles dropped against the scene's scale and its reflectance and emission
+        averaged over the triangles it keeps."""
+        self.check_emitters()
+        records = self.map_shapes()
+        # Geometry per shape (before dropping degenerate triangles, which needs the scene scale).
+        geometry = [self.shape_geometry(record) for record in records]
+        min_area = self.min_triangle_area(geometry)
+        parts = _Parts()
+        for record, g in zip(records, geometry):
+            self.add_shape(parts, record, g, min_area)
+        if not parts.any_emitter:
+            raise SceneError(
+                f"nothing emits{self.where}: radiosity would be zero everywhere; add an area "
+                "emitter to a shape (<emitter type=\"area\"> with a radiance) that is not removed"
+            )
+        return parts.scene(sensors=list(self.mi_scene.sensors()), source=self.path,
+                           warnings=self.warnings)
+
     def check_emitters(self) -> None:
+        """Refuse the emitters radiosity cannot represent (all but ``area``), or drop them with a
+        warning when ignore_unsupported_emitters is set."""
         others = []
         for e in self.mi_scene.emitters():
             kind = plugin_name(e, EMITTER_TYPES)
@@ -181,12 +276,14 @@ class _Importer:
                 f"{len(others)} other emitter(s): {listing}. Replace them with area emitters, or "
                 "pass ignore_unsupported_emitters=True to drop them."
             )
+        # frames_above_run=1: this warning names load_scene's own line, not its caller's.
         self.warn(f"dropped {len(others)} unsupported emitter(s){self.where}: {listing} "
-                  "(radiosity supports only area emitters)")
+                  "(radiosity supports only area emitters)", frames_above_run=1)
 
-    # ------------------------------------------------------------ main
-    def run(self) -> Scene:
-        self.check_emitters()
+    def map_shapes(self) -> list:
+        """A :class:`_Record` per shape, its BSDF mapped once per BSDF object; unsupported shape
+        types raise, and so, under ``non_diffuse="error"``, does any lossy mapping (naming every
+        shape that has one)."""
         shapes = list(self.mi_scene.shapes())
         mappings: dict = {}
         records = []
@@ -209,136 +306,145 @@ class _Importer:
             if mapping.lossy:
                 offending.append(f"{name} ({plugin_name(bsdf, BSDF_TYPES)}"
                                  + (f" of {mapping.bsdf_type})" if mapping.twosided else ")"))
-            records.append((index, name, kind, shape, mapping, mapped))
+            records.append(_Record(index, name, kind, shape, mapping, mapped))
         if self.non_diffuse == "error" and offending:
             raise UnsupportedError(
                 f"non_diffuse='error': {len(offending)} shape(s){self.where} have a BSDF that is "
                 f"not diffuse: {', '.join(offending)}. Use diffuse (optionally in twosided) BSDFs, "
                 "or pass non_diffuse='albedo' to map them to a diffuse albedo."
             )
+        return records
 
-        # Geometry per shape (before dropping degenerate triangles, which needs the scene scale).
-        geometry = []
-        for index, name, kind, shape, mapping, _ in records:
-            if mapping.removed:
-                geometry.append(None)
-                continue
-            if kind in ANALYTIC_KINDS:
-                to_world = np.array(_to_world(shape), dtype=np.float64)
-                tris, uvs, text = tessellate(kind, to_world, shape.has_flipped_normals(),
-                                              self.tolerance)
-                geometry.append(({"kind": kind, "to_world": to_world,
-                                  "flip_normals": shape.has_flipped_normals()}, tris, uvs, text))
-            else:
-                g = mesh_geometry(shape)
-                tris = g["vertices"][g["faces"]]
-                uvs = (g["texcoords"][g["faces"]] if g["texcoords"] is not None
-                       else np.zeros(g["faces"].shape + (2,)))
-                geometry.append((g, tris, uvs, None))
+    def shape_geometry(self, record: _Record):
+        """(geometry to export, world triangles (n, 3, 3), uvs (n, 3, 2), tessellation text or
+        None) of a shape, degenerate triangles included; None for a removed shape."""
+        index, name, kind, shape, mapping, _ = record
+        if mapping.removed:
+            return None
+        if kind in ANALYTIC_KINDS:
+            to_world = np.array(_to_world(shape), dtype=np.float64)
+            tris, uvs, text = tessellate(kind, to_world, shape.has_flipped_normals(),
+                                         self.tolerance)
+            return ({"kind": kind, "to_world": to_world,
+                     "flip_normals": shape.has_flipped_normals()}, tris, uvs, text)
+        g = mesh_geometry(shape)
+        tris = g["vertices"][g["faces"]]
+        uvs = (g["texcoords"][g["faces"]] if g["texcoords"] is not None
+               else np.zeros(g["faces"].shape + (2,)))
+        return (g, tris, uvs, None)
+
+    @staticmethod
+    def min_triangle_area(geometry: list) -> float:
+        """DEGENERATE_AREA_FRACTION * scale^2, scale = the bounding box diagonal of the finite
+        corners of every kept shape (0 when there are none)."""
         finite = [t.reshape(-1, 3)[np.all(np.isfinite(t.reshape(-1, 3)), axis=1)]
                   for g in geometry if g is not None for t in [g[1]]]
         points = np.concatenate(finite) if finite else np.zeros((0, 3))
         scale = float(np.linalg.norm(points.max(0) - points.min(0))) if len(points) else 0.0
-        min_area = DEGENERATE_AREA_FRACTION * scale * scale
+        return DEGENERATE_AREA_FRACTION * scale * scale
 
-        infos, vertices, uvs_all, shape_idx, refl, emis = [], [], [], [], [], []
-        albedos, bsdfs, geometries, radiances = [], [], [], []
-        start = 0
-        any_emitter = False
-        for (index, name, kind, shape, mapping, mapped), g in zip(records, geometry):
-            emitter = shape.emitter()
-            is_area = emitter is not None and plugin_name(emitter, EMITTER_TYPES) == "area"
-            info = ShapeInfo(index=index, name=name, kind=kind, bsdf_type=mapping.bsdf_type,
-                             mapping=mapping.mapping, twosided=mapping.twosided, emitter=is_area,
-                             removed=mapping.removed, triangle_range=(start, start))
-            infos.append(info)
-            front, back = mapping.front, mapping.back
-            if mapping.removed:
-                text = f"shape {name!r}: {mapping.mapping}"
-                if is_area:
-                    text += "; its area emitter is dropped with it"
-                self.warn(text)
-                for per_shape in (albedos, bsdfs, geometries, radiances):
-                    per_shape.append(None)
-                continue
-            if mapping.lossy:
-                used = front.albedo.text
-                if back is not None and back is not front:
-                    used = f"front {front.albedo.text}, back {back.albedo.text}"
-                self.warn(f"shape {name!r}: BSDF {mapping.bsdf_type} mapped to a diffuse albedo "
-                          f"({mapping.mapping}); albedo used: {used}")
-            for side in (front, back) if back is not None and back is not front else (front,):
-                for note in side.notes:
-                    self.warn(f"shape {name!r}: {note}")
-            geom, tris, uvs, tess = g
-            info.tessellation = tess
-            # Drop degenerate (tiny or non-finite) triangles.
-            area = 0.5 * np.linalg.norm(cross_area(tris), axis=1)
-            good = np.all(np.isfinite(tris.reshape(len(tris), -1)), axis=1) & np.isfinite(area)
-            good &= area > min_area  # strict: a zero-size scene keeps nothing
-            if not np.any(good):
-                why = (f"all {len(tris)} triangles are degenerate (area < "
-                       f"{DEGENERATE_AREA_FRACTION:g} * scale^2 or non-finite coordinates)")
-                if is_area:
-                    # Its light would vanish silently: refuse.
-                    raise SceneError(f"shape {name!r} ({kind}){self.where} carries an area emitter "
-                                     f"but {why}; fix or remove the shape")
-                # Real exports contain collapsed parts (the staircase has 20 shapes of zero-area
-                # triangles): they reflect nothing and emit nothing, so drop them with a warning.
-                info.removed = True
-                info.mapping = f"removed: {why}"
-                self.warn(f"shape {name!r} ({kind}): {why}; the shape is removed")
-                for per_shape in (albedos, bsdfs, geometries, radiances):
-                    per_shape.append(None)
-                continue
-            if not np.all(good):
-                self.warn(f"shape {name!r}: dropped {int((~good).sum())} degenerate triangle(s) "
-                          f"of {len(tris)} (area < {DEGENERATE_AREA_FRACTION:g} * scale^2 or "
-                          "non-finite coordinates)")
-                tris, uvs = tris[good], uvs[good]
-                if geom["kind"] == "mesh":
-                    geom = dict(geom, faces=geom["faces"][good])
-            n = len(tris)
-            normals = cross_area(tris)
-            normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-            rho = np.zeros((n, 2, 3))
-            rho[:, FRONT] = area_average(front.albedo, tris, uvs, normals)
-            back_albedo = None
-            if back is not None:
-                back_albedo = back.albedo
-                rho[:, BACK] = (rho[:, FRONT] if back is front
-                                else area_average(back.albedo, tris, uvs, normals))
-            e = np.zeros((n, 2, 3))
-            radiance = None
+    def add_shape(self, parts: _Parts, record: _Record, g, min_area: float) -> None:
+        """One shape into ``parts``: its ShapeInfo, its warnings, and for a kept shape its
+        non-degenerate triangles with their reflectance and emission."""
+        index, name, kind, shape, mapping, mapped = record
+        emitter = shape.emitter()
+        is_area = emitter is not None and plugin_name(emitter, EMITTER_TYPES) == "area"
+        info = ShapeInfo(index=index, name=name, kind=kind, bsdf_type=mapping.bsdf_type,
+                         mapping=mapping.mapping, twosided=mapping.twosided, emitter=is_area,
+                         removed=mapping.removed, triangle_range=(parts.start, parts.start))
+        parts.infos.append(info)
+        front, back = mapping.front, mapping.back
+        if mapping.removed:
+            text = f"shape {name!r}: {mapping.mapping}"
             if is_area:
-                any_emitter = True
-                radiance = child_objects(emitter)["radiance"]
-                # Emitted radiosity of a Lambertian emitter: E = pi * L_e, front side only.
-                radiance_albedo = (Albedo(value=constant_value(radiance))
-                                   if not radiance.is_spatially_varying()
-                                   else Albedo(value=None, texture=radiance))
-                e[:, FRONT] = np.pi * area_average(radiance_albedo, tris, uvs, normals)
-            info.triangle_range = (start, start + n)
-            start += n
-            vertices.append(tris)
-            uvs_all.append(uvs)
-            shape_idx.append(np.full(n, index, dtype=np.int32))
-            refl.append(rho)
-            emis.append(e)
-            albedos.append((front.albedo, back_albedo if back is not front else front.albedo)
-                           if back is not None else (front.albedo, None))
-            bsdfs.append(mapped)
-            geometries.append(geom)
-            radiances.append(radiance)
-        if not any_emitter:
-            raise SceneError(
-                f"nothing emits{self.where}: radiosity would be zero everywhere; add an area "
-                "emitter to a shape (<emitter type=\"area\"> with a radiance) that is not removed"
-            )
-        return Scene(
-            vertices=np.concatenate(vertices), uvs=np.concatenate(uvs_all),
-            shape_index=np.concatenate(shape_idx), reflectance=np.concatenate(refl),
-            emission=np.concatenate(emis), shapes=infos, sensors=list(self.mi_scene.sensors()),
-            source=self.path, warnings=self.warnings, _bsdfs=bsdfs, _albedos=albedos,
-            _geometry=geometries, _radiance=radiances,
-        )
+                text += "; its area emitter is dropped with it"
+            self.warn(text)
+            parts.skip()
+            return
+        self.warn_mapping(name, mapping)
+        geom, tris, uvs, tess = g
+        info.tessellation = tess
+        kept = self.drop_degenerate(info, is_area, min_area, geom, tris, uvs)
+        if kept is None:
+            parts.skip()
+            return
+        geom, tris, uvs = kept
+        normals = cross_area(tris)
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        rho = self.reflectance(mapping, tris, uvs, normals)
+        if is_area:
+            parts.any_emitter = True
+        e, radiance = self.emission(emitter if is_area else None, tris, uvs, normals)
+        albedos = ((front.albedo, back.albedo if back is not front else front.albedo)
+                   if back is not None else (front.albedo, None))
+        parts.add(info, tris, uvs, rho, e, albedos, mapped, geom, radiance)
+
+    def warn_mapping(self, name: str, mapping) -> None:
+        """Warn of a lossy BSDF mapping (naming the albedo used) and of each side's clamps."""
+        front, back = mapping.front, mapping.back
+        if mapping.lossy:
+            used = front.albedo.text
+            if back is not None and back is not front:
+                used = f"front {front.albedo.text}, back {back.albedo.text}"
+            self.warn(f"shape {name!r}: BSDF {mapping.bsdf_type} mapped to a diffuse albedo "
+                      f"({mapping.mapping}); albedo used: {used}")
+        for side in (front, back) if back is not None and back is not front else (front,):
+            for note in side.notes:
+                self.warn(f"shape {name!r}: {note}")
+
+    def drop_degenerate(self, info: ShapeInfo, is_area: bool, min_area: float, geom, tris, uvs):
+        """A shape's (geometry, triangles, uvs) without its degenerate (tiny or non-finite)
+        triangles, or None when none is left: the shape is then marked removed, unless it emits,
+        which raises."""
+        name, kind = info.name, info.kind
+        area = 0.5 * np.linalg.norm(cross_area(tris), axis=1)
+        good = np.all(np.isfinite(tris.reshape(len(tris), -1)), axis=1) & np.isfinite(area)
+        good &= area > min_area  # strict: a zero-size scene keeps nothing
+        if not np.any(good):
+            why = (f"all {len(tris)} triangles are degenerate (area < "
+                   f"{DEGENERATE_AREA_FRACTION:g} * scale^2 or non-finite coordinates)")
+            if is_area:
+                # Its light would vanish silently: refuse.
+                raise SceneError(f"shape {name!r} ({kind}){self.where} carries an area emitter "
+                                 f"but {why}; fix or remove the shape")
+            # Real exports contain collapsed parts (the staircase has 20 shapes of zero-area
+            # triangles): they reflect nothing and emit nothing, so drop them with a warning.
+            info.removed = True
+            info.mapping = f"removed: {why}"
+            self.warn(f"shape {name!r} ({kind}): {why}; the shape is removed")
+            return None
+        if not np.all(good):
+            self.warn(f"shape {name!r}: dropped {int((~good).sum())} degenerate triangle(s) "
+                      f"of {len(tris)} (area < {DEGENERATE_AREA_FRACTION:g} * scale^2 or "
+                      "non-finite coordinates)")
+            tris, uvs = tris[good], uvs[good]
+            if geom["kind"] == "mesh":
+                geom = dict(geom, faces=geom["faces"][good])
+        return geom, tris, uvs
+
+    @staticmethod
+    def reflectance(mapping, tris, uvs, normals) -> np.ndarray:
+        """(n, 2, 3) reflectance of a shape's triangles per side (zero on a side that does not
+        reflect)."""
+        front, back = mapping.front, mapping.back
+        rho = np.zeros((len(tris), 2, 3))
+        rho[:, FRONT] = area_average(front.albedo, tris, uvs, normals)
+        if back is not None:
+            rho[:, BACK] = (rho[:, FRONT] if back is front
+                            else area_average(back.albedo, tris, uvs, normals))
+        return rho
+
+    @staticmethod
+    def emission(emitter, tris, uvs, normals):
+        """(n, 2, 3) emitted radiosity of a shape's triangles and its area emitter's radiance
+        texture; zeros and None for ``emitter=None``."""
+        e = np.zeros((len(tris), 2, 3))
+        radiance = None
+        if emitter is not None:
+            radiance = child_objects(emitter)["radiance"]
+            # Emitted radiosity of a Lambertian emitter: E = pi * L_e, front side only.
+            radiance_albedo = (Albedo(value=constant_value(radiance))
+                               if not radiance.is_spatially_varying()
+                               else Albedo(value=None, texture=radiance))
+            e[:, FRONT] = np.pi * area_average(radiance_albedo, tris, uvs, normals)
+        return e, radiance
