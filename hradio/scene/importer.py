@@ -1,4 +1,4 @@
-"""The import: a Mitsuba 3 scene (XML file, ``mi.load_dict`` dict or ``mitsuba.Scene``) -> :class:`Scene`.
+"""The import: a Mitsuba 3 scene (XML file, ``mi.load_dict`` dict or mitsuba.Scene) -> Scene.
 
 :func:`load_scene` loads the scene with Mitsuba (``optimize=False``, so every shape keeps its
 identity) and :class:`_Importer` turns it into triangles, in this order: refuse (or drop) emitters

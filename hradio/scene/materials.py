@@ -79,16 +79,19 @@ class Albedo:
 
 
 def _clamp(values: np.ndarray) -> np.ndarray:
+    """Values clamped to [0, MAX_REFLECTANCE] (NaN and -inf to 0, +inf to MAX_REFLECTANCE)."""
     v = np.nan_to_num(np.asarray(values, dtype=np.float64), nan=0.0, posinf=MAX_REFLECTANCE,
                       neginf=0.0)
     return np.clip(v, 0.0, MAX_REFLECTANCE)
 
 
 def _out_of_range(values: np.ndarray) -> bool:
+    """Whether any value is non-finite or outside [0, 1)."""
     return bool(np.any(~np.isfinite(values)) or np.any(values >= 1.0) or np.any(values < 0.0))
 
 
 def _fmt(v) -> str:
+    """An RGB (or any vector) as ``(a, b, c)`` for messages."""
     return "(" + ", ".join(f"{float(c):.6g}" for c in np.ravel(v)) + ")"
 
 
@@ -120,7 +123,7 @@ def _albedo(texture, what: str, metallic=None) -> tuple[Albedo, list]:
     name = texture_name(texture)
     if metallic is None and not _out_of_range(values):
         return Albedo(value=None, texture=texture,
-                       text=f"{what} texture {name!r} (mean {_fmt(values.mean(axis=0))})"), notes
+                      text=f"{what} texture {name!r} (mean {_fmt(values.mean(axis=0))})"), notes
     if _out_of_range(values):
         bad = values[~np.all(np.isfinite(values) & (values >= 0) & (values < 1), axis=1)]
         notes.append(f"texture {name!r}: {bad.shape[0]} texel(s) outside [0, 1) (max "
@@ -130,13 +133,14 @@ def _albedo(texture, what: str, metallic=None) -> tuple[Albedo, list]:
     baked = bake(values, shape, to_uv, filter_type)
     suffix = " * (1 - metallic)" if metallic is not None else ""
     return Albedo(value=None, texture=baked,
-                   text=f"{what} texture {name!r}{suffix}, baked {shape[1]}x{shape[0]} "
-                        f"(mean {_fmt(values.mean(axis=0))})"), notes
-
+                  text=f"{what} texture {name!r}{suffix}, baked {shape[1]}x{shape[0]} "
+                       f"(mean {_fmt(values.mean(axis=0))})"), notes
 
 
 @dataclasses.dataclass
 class _Side:
+    """The mapping of one side's (non-twosided) BSDF."""
+
     bsdf_type: str
     mapping: str
     albedo: Albedo | None  # None: removed (dielectric)
@@ -178,6 +182,8 @@ def _map_side(bsdf, non_diffuse: str) -> _Side:
 
 @dataclasses.dataclass
 class _Mapping:
+    """The mapping of a shape's BSDF: one side, or front and back of a ``twosided``."""
+
     bsdf_type: str
     mapping: str
     twosided: bool
@@ -194,6 +200,7 @@ class _Mapping:
 
 
 def map_bsdf(bsdf, non_diffuse: str) -> _Mapping:
+    """Map a shape's BSDF (``twosided`` side by side) to diffuse albedos; see load_scene."""
     if plugin_name(bsdf, BSDF_TYPES) == "twosided":
         children = child_objects(bsdf)
         front_bsdf = children["brdf_0"]

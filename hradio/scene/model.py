@@ -241,7 +241,7 @@ class Scene:
                 out[key] = entry
             else:
                 out[key] = rebuild_mesh(info.name or key, geometry, bsdf,
-                                         None if emitter is None else mi.load_dict(emitter))
+                                        None if emitter is None else mi.load_dict(emitter))
         for i, sensor in enumerate(self.sensors):
             key = sensor.id() if _safe_key(sensor.id(), out) else f"sensor_{i:03d}"
             out[key] = sensor

@@ -25,7 +25,6 @@ def cross_area(tris: np.ndarray) -> np.ndarray:
     return np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
 
 
-
 def _sphere_grid(n_theta: int):
     """Local unit-sphere UV tessellation: (triangles (n,3,3), uvs (n,3,2))."""
     n_phi = 2 * n_theta
