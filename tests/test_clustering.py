@@ -85,7 +85,7 @@ def test_closure_brings_the_clustered_furnace_closer():
     links' own closure error (8 shadow rays a link), which closure leaves alone. Measured at
     eps 1e-3, left out the cube faces flush with the walls (coplanar contact, nothing to
     gather: B = 1): median element error 0.48% with closure, 0.63% without; area mean 1.46%
-    and 1.72% (December 2026, with the final gather's own shadow rays on partly visible links,
+    and 1.72% (with the final gather's own shadow rays on partly visible links,
     which halved the error without closure: it was 1.21%, 0.62% with closure). Limits: 0.85 and
     0.9 times the figure without, and a median below 0.55% with closure."""
     scene = _furnace_with_objects()

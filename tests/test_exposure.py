@@ -48,8 +48,8 @@ def test_cornell_floor_exposure_is_the_area_outside_the_blocks():
 def test_a_black_two_sided_sheet_buries_nothing():
     """scenes/occluder.xml: the blocker is a two-sided black square (reflectance 0 on both
     sides, nothing carried on either). Its back is not the inside of a solid, so every point of
-    the floor, the light and the blocker is exposed: e = 1 exactly (before December 2026 a black
-    back counted as a solid's inside and floor elements near the shadow showed e down to 0.66,
+    the floor, the light and the blocker is exposed: e = 1 exactly (counting a black
+    back as a solid's inside made floor elements near the shadow show e down to 0.66,
     which shifted the push-down and the links' shadow rays)."""
     scene = hradio.load_scene(SCENES / "occluder.xml")
     assert [s.twosided for s in scene.shapes] == [False, False, True]

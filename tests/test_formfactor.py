@@ -314,7 +314,7 @@ def test_small_receivers_within_a_large_sources_sphere_classify_by_the_distance_
     Random receivers (diameter 0.05-0.4) over and beyond a 10-wide source triangle, up to 1.5
     above and 0.5 below its plane, tilted at random: kernel against the adaptive numpy reference
     (rtol 1e-9); measured worst relative error 1.5e-8 (far, 181 pairs) and 7.0e-9 (mid, 27)
-    (December 2026); limit the dense solver's far/mid target 1e-5."""
+    (measured); limit the dense solver's far/mid target 1e-5."""
     rng = np.random.default_rng(11)
     source = np.array([[-5.0, 0.0, -5.0], [0.0, 0.0, 5.0], [5.0, 0.0, -5.0]])  # faces +y
     n = 300

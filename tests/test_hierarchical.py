@@ -270,7 +270,7 @@ def test_final_gather_shadows_are_as_sharp_as_the_leaves(seed):
     the bin would get without the blocker (the scale of the transfers eps controls), is at most
     3.5% (seed 0) and 1.7% (seed 1), at most 5.2% over seeds 0-7; with the links' own visible
     fraction inherited instead 10.1% and 7.1% (7.1-10.1% over seeds 0-7: the inner penumbra
-    comes out 7-10% too bright, its middle 5-8% too dark). Measured December 2026; limit 6%.
+    comes out 7-10% too bright, its middle 5-8% too dark). Measured; limit 6%.
     (The bins' error relative to the exact light itself is noisy where the penumbra is darkest:
     -12% to +5% over seeds 0-7, with the rays or without.)"""
     scene = hradio.load_scene(SCENES / "occluder.xml")

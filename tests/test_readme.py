@@ -88,17 +88,15 @@ def test_quick_start_test_command_is_what_ci_runs():
 
 
 def _resolve(dotted: str):
-    """Import the longest module prefix of ``dotted`` and getattr the rest."""
+    """``dotted`` as a user reaches it: attributes from ``import hradio`` down, importing a
+    submodule only where the attribute is not there yet."""
     parts = dotted.split(".")
-    for k in range(len(parts), 0, -1):
-        try:
-            obj = importlib.import_module(".".join(parts[:k]))
-        except ModuleNotFoundError:
-            continue
-        for name in parts[k:]:
-            obj = getattr(obj, name)
-        return obj
-    raise ModuleNotFoundError(dotted)
+    obj = importlib.import_module(parts[0])
+    for k, name in enumerate(parts[1:], start=1):
+        if not hasattr(obj, name):
+            importlib.import_module(".".join(parts[:k + 1]))
+        obj = getattr(obj, name)
+    return obj
 
 
 @pytest.mark.parametrize("dotted", sorted(set(re.findall(r"\bhradio(?:\.[A-Za-z_]\w*)+", README))))

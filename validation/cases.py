@@ -148,7 +148,7 @@ def _cube(name, *, resolution, spp, max_edge, level, quick):
         # the hierarchical eps whose image is no worse than the dense uniform mesh's: the field is
         # smooth, which suits a uniform mesh, so the hierarchy needs more leaves for it (full:
         # 12,408 leaves, CIEDE2000 0.336, face average 1.9e-4, against 3,072 dense elements,
-        # 0.357 and 1.5e-4; eps 2e-5 gave 5,100 leaves and 0.418; December 2026)
+        # 0.357 and 1.5e-4; eps 2e-5 gave 5,100 leaves and 0.418)
         method_options={} if quick else {"hierarchical": {"eps": 2e-6}},
         face_averages={"floor": 1.104364, "ceiling": 0.171216, "sides": 0.181105},
         tolerances={
@@ -231,12 +231,12 @@ CASES = {case.name: case for case in (
     _cornell("cornell-box-quick", resolution=(64, 64), spp=512, max_edge=70.0,
              element_samples=1024, quick=True),
     # eps 1e-5: the lamp holders' near field needs it (CIEDE2000 1.68, converged, 5.4M links,
-    # 286 s solve, measured 16 December 2026; 2.75 at 1e-3, budget-bound before the closure)
+    # 286 s solve; 2.75 at 1e-3, budget-bound before the closure)
     _modern_hall("modern-hall", resolution=(320, 180), spp=1024, eps=1e-5, quick=False),
     _modern_hall("modern-hall-quick", resolution=(96, 54), spp=256, eps=1e-2, quick=True),
 )}
 
-#: Quick variants left out of the quick suite, with the reason (measured, December 2026).
+#: Quick variants left out of the quick suite, with the reason (measured).
 NOT_IN_QUICK_SUITE = {
     "modern-hall-quick": "the hall's 57k patches take minutes to solve even clustered at eps 1e-2 "
                          "on 2 cores (335 s at eps 1e-3, measured), over the quick suite's 2-3 "
