@@ -17,7 +17,10 @@ import numpy as np
 
 from .backend import ensure_variant
 
-RENDER_MODES = ("smooth", "flat")
+#: ``smooth``: interpolated vertex radiosity; ``flat``: each element's own; ``albedo``: the
+#: diffuse reflectance rho(x) at each hit (textures at pixel resolution), for checking the
+#: texture lookup against Mitsuba's ``aov`` integrator.
+RENDER_MODES = ("smooth", "flat", "albedo")
 
 _registered = False
 
@@ -78,7 +81,7 @@ def _register():
             if tex is not None:  # textured reflectance, per hit: B(x) = E + rho(x) / rho_el (B - E)
                 E = dr.gather(mi.Color3f, d["element_emission"], el, valid)
                 value = E + (value - E) * _texture_ratio(tex, tri, back, b1, b2, el, valid)
-            L = dr.select(valid, value * dr.inv_pi, 0.0)
+            L = dr.select(valid, value * (1.0 if d["albedo"] else dr.inv_pi), 0.0)
             return mi.Spectrum(L), pi.is_valid(), []
 
         def aov_names(self):
@@ -147,7 +150,7 @@ def render_solution(solution, sensor, *, mode: str = "smooth", spp: int = 4, see
         raise ValueError(f"spp must be >= 1, got {spp!r}")
     _register()
     integrator = mi.load_dict({"type": "hradio_radiosity"})
-    integrator.data = solution._render_data(smooth=(mode == "smooth"))
+    integrator.data = solution._render_data(mode=mode)
     from tqdm import tqdm
 
     spp = int(spp)
@@ -162,11 +165,13 @@ def render_solution(solution, sensor, *, mode: str = "smooth", spp: int = 4, see
 
 
 def render_data(scene_vertices, tree, leaves, patches, n_triangles, radiosity, corner_values, *, smooth,
-                scene=None, elements=None):
+                scene=None, elements=None, albedo=False):
     """drjit arrays the integrator reads (built once per render call). With ``scene`` and
     ``elements`` given and some shape textured, hits on textured triangles modulate the
     element's reflected radiosity B - E by the texture's reflectance there over the element's
-    mean reflectance (what the solver used), so texture detail finer than the elements shows."""
+    mean reflectance (what the solver used), so texture detail finer than the elements shows.
+    With ``albedo`` the per-element values (``radiosity``) are the elements' reflectances, shown
+    as they are (no 1 / pi) and modulated alike: the image is rho(x)."""
     import mitsuba as mi
 
     e1 = scene_vertices[:, 1] - scene_vertices[:, 0]
@@ -195,6 +200,7 @@ def render_data(scene_vertices, tree, leaves, patches, n_triangles, radiosity, c
         "element_of_node": i(element_of_node),
         "max_level": tree.max_level,
         "smooth": bool(smooth),
+        "albedo": bool(albedo),
     }
     if smooth:
         data["corner_value"] = f(corner_values)
@@ -205,5 +211,5 @@ def render_data(scene_vertices, tree, leaves, patches, n_triangles, radiosity, c
         if textured.any():
             data["texture"] = {"scene": scene, "textured_triangle": textured[scene.shape_index],
                                "element_reflectance": np.asarray(elements.reflectance, dtype=np.float64)}
-            data["element_emission"] = f(elements.emission)
+            data["element_emission"] = f(np.zeros_like(elements.emission) if albedo else elements.emission)
     return data

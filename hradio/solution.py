@@ -167,13 +167,15 @@ class Solution:
             crease_angle_deg=DEFAULT_CREASE_ANGLE_DEG if crease_angle_deg is None else crease_angle_deg,
         )
 
-    def _render_data(self, *, smooth: bool):
+    def _render_data(self, *, mode: str):
         from .render import render_data
 
+        smooth = mode == "smooth"
         corner = self.corner_radiosity() if smooth else None
+        values = self.elements.reflectance if mode == "albedo" else self.exposed_radiosity
         return render_data(self.scene.vertices, self.tree, self.leaves, self.patches,
-                           self.scene.n_triangles, self.exposed_radiosity, corner, smooth=smooth,
-                           scene=self.scene, elements=self.elements)
+                           self.scene.n_triangles, values, corner, smooth=smooth,
+                           scene=self.scene, elements=self.elements, albedo=mode == "albedo")
 
     def _ray_scene(self):
         if getattr(self, "_mi_ray_scene", None) is None:
