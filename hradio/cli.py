@@ -1,7 +1,7 @@
 """The ``hradio`` command line: render a scene (or a saved solution) to OpenEXR, describe a scene.
 
     hradio render SCENE.xml -o OUT.exr [--method hierarchical|dense] [--max-edge L] [--eps E] [--min-area A]
-                  [--sensor N|all] [--mode smooth|flat] [--spp N] [--png] [--exposure S]
+                  [--sensor N|all] [--mode gather|smooth|flat|albedo] [--spp N] [--png] [--exposure S]
                   [--save-solution SOL.npz]
     hradio render SOL.npz -o OUT.exr ...      (re-render a saved solution, no solve)
     hradio info SCENE.xml
@@ -17,6 +17,8 @@ import pathlib
 import sys
 import time
 import warnings
+
+from hradio.render import DEFAULT_SPP, INDIRECT_MODES, RENDER_MODES
 
 #: Importer warnings printed by `hradio render` (all of them: `hradio info`).
 MAX_WARNINGS_SHOWN = 10
@@ -41,8 +43,13 @@ def _parser():
     r.add_argument("--min-area", type=float, default=None,
                    help="hierarchical: smallest element area, scene units^2 (default 1e-5 of the total area)")
     r.add_argument("--sensor", default="0", help="sensor index, or 'all' (default 0)")
-    r.add_argument("--mode", choices=("smooth", "flat"), default="smooth", help="display reconstruction")
-    r.add_argument("--spp", type=int, default=16, help="samples per pixel (default 16)")
+    r.add_argument("--mode", choices=RENDER_MODES, default="gather",
+                   help="gather (default): direct light per pixel by shadow rays, indirect light from the "
+                        "solution; smooth / flat: the solution alone; albedo: the reflectance")
+    r.add_argument("--spp", type=int, default=None,
+                   help="samples per pixel (default: " + ", ".join(f"{k} {v}" for k, v in DEFAULT_SPP.items()) + ")")
+    r.add_argument("--indirect", choices=INDIRECT_MODES, default="solution",
+                   help="gather's indirect light: from the solution (default) or from cosine rays")
     r.add_argument("--png", action="store_true", help="also write an sRGB PNG preview beside the EXR")
     r.add_argument("--exposure", type=float, default=0.0, help="PNG exposure in stops (default 0)")
     r.add_argument("--link-budget", type=int, default=None,
@@ -131,7 +138,7 @@ def _render(args):
     sensors = _sensor_list(args.sensor, len(solution.sensors))
     for k in sensors:
         t = time.perf_counter()
-        image = solution.render(k, mode=args.mode, spp=args.spp, progress=not args.quiet)
+        image = solution.render(k, mode=args.mode, spp=args.spp, progress=not args.quiet, indirect=args.indirect)
         timings[f"render sensor {k}"] = time.perf_counter() - t
         path = out if args.sensor != "all" else out.with_name(f"{out.stem}_{k}{out.suffix}")
         hradio.write_exr(path, image)

@@ -71,6 +71,9 @@ class Solution:
     options: dict = dataclasses.field(default_factory=dict)
     sensor_descriptions: list | None = None
     exposure: np.ndarray | None = None
+    #: (n_elements, 3) irradiance of each element's exposed part from the emitters alone
+    #: [W/m^2] (the solver's own direct light; None when not known)
+    direct_irradiance: np.ndarray | None = None
 
     # ------------------------------------------------------------------ element arrays
     @property
@@ -152,9 +155,10 @@ class Solution:
             return sensors[int(sensor)]
         return sensor
 
-    def corner_radiosity(self, *, crease_angle_deg: float | None = None) -> np.ndarray:
+    def corner_radiosity(self, *, crease_angle_deg: float | None = None, values: np.ndarray | None = None) -> np.ndarray:
         """(n_elements, 3, 3) smooth vertex radiosity at each element's corners, in the
-        scene triangle's winding (see :mod:`hradio.reconstruct`)."""
+        scene triangle's winding (see :mod:`hradio.reconstruct`); of ``values`` (n_elements, 3)
+        instead of the exposed radiosity where given."""
         from .reconstruct import DEFAULT_CREASE_ANGLE_DEG, vertex_radiosity
         from .mesh import barycentric_to_world
 
@@ -162,20 +166,49 @@ class Solution:
         corners = barycentric_to_world(self.scene.vertices[el.triangle], el.bary)
         group = np.stack([self.scene.shape_index[el.triangle], el.side], axis=1)
         return vertex_radiosity(
-            corners, el.normals, el.areas, group, el.level, self.exposed_radiosity,
+            corners, el.normals, el.areas, group, el.level, self.exposed_radiosity if values is None else values,
             scale=self.scene.scale,
             crease_angle_deg=DEFAULT_CREASE_ANGLE_DEG if crease_angle_deg is None else crease_angle_deg,
         )
 
-    def _render_data(self, *, mode: str):
-        from .render import render_data
+    @property
+    def irradiance(self) -> np.ndarray:
+        """(n_elements, 3) irradiance H = (B - E) / rho of each element's exposed part [W/m^2]
+        (0 where rho = 0): what a texture's reflectance multiplies in images."""
+        from .render import irradiance_of
 
-        smooth = mode == "smooth"
-        corner = self.corner_radiosity() if smooth else None
-        values = self.elements.reflectance if mode == "albedo" else self.exposed_radiosity
-        return render_data(self.scene.vertices, self.tree, self.leaves, self.patches,
-                           self.scene.n_triangles, values, corner, smooth=smooth,
-                           scene=self.scene, elements=self.elements, albedo=mode == "albedo")
+        return irradiance_of(self.exposed_radiosity, self.elements.emission, self.elements.reflectance)
+
+    def corner_irradiance(self, *, crease_angle_deg: float | None = None) -> np.ndarray:
+        """(n_elements, 3, 3) smooth irradiance at each element's corners (as
+        :meth:`corner_radiosity`, of :attr:`irradiance`)."""
+        return self.corner_radiosity(crease_angle_deg=crease_angle_deg, values=self.irradiance)
+
+    def integrator(self, mode: str = "smooth", *, light_samples: int = 1, indirect_samples: int = 1,
+                   indirect: str = "solution"):
+        """A Mitsuba integrator that shows this solution (``mode`` of :data:`hradio.render.RENDER_MODES`),
+        for ``mi.render(solution.ray_scene(), sensor=..., integrator=...)`` with any sensor.
+        ``indirect`` (gather): ``"solution"`` reads the indirect light from the solution (its
+        irradiance less its direct light, :attr:`direct_irradiance`), ``"rays"`` gathers it with
+        cosine-sampled rays whose hits read the solution's reflected radiosity."""
+        from .render import INDIRECT_MODES, RENDER_MODES, make_integrator, render_data
+
+        if mode not in RENDER_MODES:
+            raise ValueError(f"mode must be one of {RENDER_MODES}, got {mode!r}")
+        if indirect not in INDIRECT_MODES:
+            raise ValueError(f"indirect must be one of {INDIRECT_MODES}, got {indirect!r}")
+        corner = self.corner_irradiance() if mode in ("smooth", "gather") else None
+        irr = np.ones_like(self.radiosity) if mode == "albedo" else self.irradiance
+        corner_indirect = None
+        if mode == "gather" and indirect == "solution" and self.direct_irradiance is not None:
+            corner_indirect = self.corner_radiosity(values=np.maximum(self.irradiance - self.direct_irradiance, 0.0))
+        return make_integrator(render_data(self.scene, self.tree, self.leaves, self.patches, self.elements, irr,
+                                           corner, mode=mode, light_samples=light_samples,
+                                           indirect_samples=indirect_samples, corner_indirect=corner_indirect))
+
+    def ray_scene(self):
+        """The Mitsuba scene of the solution's triangles that its integrators trace."""
+        return self._ray_scene()
 
     def _ray_scene(self):
         if getattr(self, "_mi_ray_scene", None) is None:
@@ -184,16 +217,22 @@ class Solution:
             self._mi_ray_scene = build_ray_scene(self.scene.vertices)
         return self._mi_ray_scene
 
-    def render(self, sensor=0, *, mode: str = "smooth", spp: int = 4, seed: int = 0,
-               progress: bool = False) -> np.ndarray:
+    def render(self, sensor=0, *, mode: str = "smooth", spp: int | None = None, seed: int = 0,
+               progress: bool = False, light_samples: int = 1, indirect_samples: int = 1,
+               indirect: str = "solution") -> np.ndarray:
         """Radiance image L = B / pi, (H, W, 3) float32 [W/(m^2 sr)], through ``sensor`` (index
-        into the scene's sensors, or a Mitsuba sensor). ``mode``: ``"smooth"`` (interpolated
-        vertex radiosity, crack-free across levels) or ``"flat"`` (one value per element).
-        ``spp``: samples per pixel, filtered with the sensor's own pixel filter; ``progress``:
-        a progress bar over the render passes."""
+        into the scene's sensors, or a Mitsuba sensor). ``mode`` (:mod:`hradio.render`):
+        ``"smooth"`` (interpolated irradiance, crack-free across levels), ``"flat"`` (one value
+        per element), ``"gather"`` (a final gather per pixel: direct light by shadow rays,
+        indirect light from the solution) or ``"albedo"`` (the reflectance at each hit).
+        ``spp``: samples per pixel, filtered with the sensor's own pixel filter (default
+        :data:`hradio.render.DEFAULT_SPP` of the mode); ``light_samples``, ``indirect_samples``:
+        the gather's samples per camera sample, ``indirect`` its source of indirect light
+        (:meth:`integrator`); ``progress``: a bar over the render passes."""
         from .render import render_solution
 
-        return render_solution(self, self._sensor(sensor), mode=mode, spp=spp, seed=seed, progress=progress)
+        return render_solution(self, self._sensor(sensor), mode=mode, spp=spp, seed=seed, progress=progress,
+                               light_samples=light_samples, indirect_samples=indirect_samples, indirect=indirect)
 
     # ------------------------------------------------------------------ files
     def save(self, path) -> None:
@@ -234,6 +273,8 @@ class Solution:
         }
         if self.exposure is not None:
             arrays["exposure"] = np.asarray(self.exposure, dtype=np.float64)
+        if self.direct_irradiance is not None:
+            arrays["direct_irradiance"] = np.asarray(self.direct_irradiance, dtype=np.float64)
         path = pathlib.Path(path)
         if path.suffix != ".npz":
             raise ValueError(f"{path}: solutions are saved as .npz files")
@@ -286,4 +327,5 @@ def load_solution(path) -> Solution:
     return Solution(scene=scene, patches=patches, tree=tree, leaves=leaves, elements=elements,
                     radiosity=z["radiosity"], stats=meta["stats"], status=meta["status"],
                     message=meta["message"], method=meta["method"], options=meta["options"],
-                    sensor_descriptions=sensors, exposure=z["exposure"] if "exposure" in z.files else None)
+                    sensor_descriptions=sensors, exposure=z["exposure"] if "exposure" in z.files else None,
+                    direct_irradiance=z["direct_irradiance"] if "direct_irradiance" in z.files else None)

@@ -181,7 +181,7 @@ def test_saved_solution_renders_in_a_fresh_process(tmp_path, furnace_solution):
     out = tmp_path / "furnace.exr"
     furnace_solution.save(npz)
     code = ("import sys; from hradio.cli import main; "
-            f"sys.exit(main(['render', {str(npz)!r}, '-o', {str(out)!r}, '--quiet', '--spp', '4']))")
+            f"sys.exit(main(['render', {str(npz)!r}, '-o', {str(out)!r}, '--quiet', '--spp', '4', '--mode', 'smooth']))")
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr[-2000:]
     np.testing.assert_allclose(hradio.read_exr(out), furnace_solution.render(0, spp=4), rtol=1e-5, atol=1e-6)

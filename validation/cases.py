@@ -72,6 +72,9 @@ class Case:
     #: anti-aliasing noise, not radiosity error (rendering costs ~1 ms per spp at 64 x 64).
     render_mode: str = "smooth"
     render_spp: int = 64
+    #: Samples per pixel of the image with the per-pixel final gather (``mode="gather"``), shown
+    #: and measured beside the ``render_mode`` image; 0: none.
+    gather_spp: int = 64
     #: Exclude directly visible emitters from the image metrics (and from the white level).
     #: False where the emitters are the scene (the furnace): their displayed radiance
     #: B / pi = (E + rho H) / pi is then the solved quantity, in both hradio and Mitsuba.
@@ -180,6 +183,12 @@ def _cornell(name, *, resolution, spp, max_edge, element_samples, quick):
             "delta_e_mean": Tolerance(mean, _MESH_IMAGE.format(
                 mean=mean, spp=spp, noise=f"{0.26 * (1024 / spp) ** 0.5:.2f}")),
             "delta_e_p95": Tolerance(p95, _MESH_P95.format(edge=max_edge, p95=p95)),
+            "gather_vs_smooth": Tolerance(1.0, (
+                "the per-pixel final gather takes the direct light at each pixel from shadow rays "
+                "to the light and only the indirect light from the solution; the box's image error "
+                "sits mostly at the direct light's shadow boundaries and contact shadows, which the "
+                "elements cannot follow, so the gather image must be no worse than the smooth one "
+                "(mean CIEDE2000 ratio at most 1)")),
             "element_mean": Tolerance(0.05 if quick else 0.03, (
                 "per element: the reference's own noise alone gives sqrt(2/pi) x its relative "
                 "standard error (3.3 % at 1024 rays, 1.6 % at 4096, measured; element_reference_"

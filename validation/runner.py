@@ -122,6 +122,24 @@ def _check(result: CaseResult) -> None:
         }
 
 
+def _gather_image(result: CaseResult, solution, ref, mask, output_dir) -> None:
+    """The case's image with the per-pixel final gather (``mode="gather"``): its metrics as
+    ``gather_*``, ``gather_vs_smooth`` (its mean CIEDE2000 over the smooth image's), its images."""
+    from . import report
+
+    case = result.case
+    clock = time.perf_counter()
+    image = np.asarray(solution.render(case.sensor, mode="gather", spp=case.gather_spp), dtype=np.float32)
+    result.timings["render_gather"] = time.perf_counter() - clock
+    metrics = m.image_metrics(image, ref, emitter_mask=mask)
+    result.metrics.update({f"gather_{k}": v for k, v in metrics.summary().items()})
+    smooth = result.metrics.get("delta_e_mean")
+    if smooth:
+        result.metrics["gather_vs_smooth"] = metrics.delta_e_mean / smooth
+    files = report.write_case_images(output_dir, f"{case.name}-gather", image, ref, metrics)
+    result.images.update({"gather": files["hradio"], "gather delta_e": files["delta_e"]})
+
+
 def run_case(case: Case, output_dir, *, method: str | None = None, progress: bool = True,
              clustering: bool | None = None) -> CaseResult:
     """Run ``case``: solve and render with hradio, build (or read cached) references, measure,
@@ -167,6 +185,8 @@ def run_case(case: Case, output_dir, *, method: str | None = None, progress: boo
         mask = emitter_mask(scene, case.sensor) if case.mask_emitters else None
         image_result = m.image_metrics(image, ref, emitter_mask=mask)
         result.metrics.update(image_result.summary())
+        if case.gather_spp:
+            _gather_image(result, solution, ref, mask, output_dir)
         areas = np.asarray(solution.element_areas, dtype=np.float64)
         radiosity = np.asarray(solution.radiosity, dtype=np.float64)
         if case.expected_radiosity is not None:
@@ -211,8 +231,8 @@ def run_case(case: Case, output_dir, *, method: str | None = None, progress: boo
                 "element_reference_rel_se": float(np.sum(areas[lit] * noise) / areas[lit].sum()),
             })
         result.metrics["n_elements"] = int(radiosity.shape[0])
-        result.images = report.write_case_images(output_dir, case.name, image, ref,
-                                                 image_result)
+        result.images = {**report.write_case_images(output_dir, case.name, image, ref, image_result),
+                         **result.images}
     except Exception:  # noqa: BLE001 -- recorded in the report, the suite goes on
         result.error = traceback.format_exc()
     _check(result)

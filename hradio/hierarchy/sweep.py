@@ -20,7 +20,7 @@ from .nodes import Hierarchy
 from .pushpull import push
 
 
-def sweep(h: Hierarchy, links: Links, extra: np.ndarray | None = None, probe=None):
+def sweep(h: Hierarchy, links: Links, extra: np.ndarray | None = None, probe=None, Bx: np.ndarray | None = None):
     """One Jacobi sweep of gather + push: returns the new (B, Bx) (n_nodes, 3) with the leaf
     rows set; :func:`~hradio.hierarchy.pushpull.pull` fills the inner nodes (the caller may mix the leaves first).
     ``extra``: irradiance (n_nodes, 3) gathered elsewhere (cluster links; pushed in place).
@@ -28,11 +28,12 @@ def sweep(h: Hierarchy, links: Links, extra: np.ndarray | None = None, probe=Non
     radiosity and what the cluster links gather from it, or None): the element links gather
     it as a fourth column of this sweep's own gather (a third of a gather instead of a whole
     one), :func:`~hradio.hierarchy.closure.set_closure` then sets the closure this sweep already uses; its figures
-    are left in ``closure_stats``."""
+    are left in ``closure_stats``. ``Bx``: the exposed radiosity the links transport (default the
+    current ``h.Bx``)."""
     t = h.tree
     n = t.n_nodes
     if probe is None:
-        H = irradiance(h, links)
+        H = irradiance(h, links, Bx)
     else:
         Bx1, H_cluster = probe
         H = irradiance(h, links, Bx=np.concatenate([h.Bx, Bx1[:, :1]], axis=1))

@@ -241,7 +241,9 @@ def solve_dense(
         "matrix_bytes": need,
         "seconds": {"mesh": t1 - t0, **seconds, "assemble": t2 - t1, "solve": t3 - t2, "total": t3 - t0},
     }
+    # the irradiance from the emitters alone, F E (what the per-pixel gather replaces by light sampling)
+    direct = (F @ elements.emission.astype(np.float32)).astype(np.float64)
     return Solution(scene=scene, patches=patches, tree=tree, leaves=leaves, elements=elements, radiosity=B,
-                    stats=stats, status=status, message=message, method="dense",
+                    stats=stats, status=status, message=message, method="dense", direct_irradiance=direct,
                     options={"max_edge": max_edge, "rtol": rtol, "max_iterations": max_iterations,
                              "n_rays": n_rays, "seed": seed})

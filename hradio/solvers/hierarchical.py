@@ -248,6 +248,20 @@ def solve_hierarchical(scene: Scene, *, callback=None, progress: bool = False, *
 solve_hierarchical.options_class = HierarchicalOptions
 
 
+def _direct_irradiance(h: Hierarchy, links: Links, clustering) -> np.ndarray:
+    """(n_nodes, 3) irradiance [W/m^2] of every node's exposed part from the emitters alone: one
+    sweep of the final links (with their closure) from the state where only the emission shines;
+    the leaf rows are set (the per-pixel gather replaces it by light sampling)."""
+    leaf = h.tree.first_child < 0
+    E = np.where(leaf[:, None], h.nodes.emission, 0.0)
+    B_E, Bx_E = pull(h, E.copy(), E.copy(), spread=False)
+    extra = None if clustering is None else clustering.gather(h.nodes, B_E, h.tree.n_nodes, Bx=Bx_E,
+                                                               exposure=h.exposure)
+    _, Bx1 = sweep(h, links, extra, None, Bx=Bx_E)
+    rho = h.nodes.reflectance
+    return np.where(rho > 0, (Bx1 - h.nodes.emission) / np.where(rho > 0, rho, 1.0), 0.0)
+
+
 def _solution(scene, opts: HierarchicalOptions, refinement: Refinement, sweeps: Sweeps, sampler, status, n_initial,
               n_final_pairs, seconds):
     """The :class:`hradio.Solution` of a finished solve: the leaves' radiosity, the stats, the
@@ -297,6 +311,7 @@ def _solution(scene, opts: HierarchicalOptions, refinement: Refinement, sweeps: 
                              max_refinements=opts.max_refinements, link_budget=refinement.link_budget,
                              n_links=refinement.n_all_links())
     sol = Solution(scene=scene, patches=h.patches, tree=tree, leaves=leaves, elements=elements, radiosity=h.B[leaves],
+                   direct_irradiance=_direct_irradiance(h, links, cl)[leaves],
                    stats=stats, status=status, message=message, method="hierarchical",
                    exposure=None if not opts.exposure else h.exposure[leaves],
                    options={"eps": opts.eps, "min_area": refinement.min_area, "rtol": opts.rtol,
