@@ -67,6 +67,19 @@ def _cell_of_point_dr(b1, b2, m):
     return mi.Int32(i), mi.Int32(j), dr.select(down, mi.Int32(1), mi.Int32(0)), (w0, w1, w2)
 
 
+def _side_hit(d, pi, ray_d, active):
+    """(valid, triangle, its normal, back, side slot = triangle * 2 + back) of a preliminary
+    intersection of a ray of direction ``ray_d``: the side it hit is the one facing the ray."""
+    import drjit as dr
+    import mitsuba as mi
+
+    valid = active & pi.is_valid()
+    tri = dr.select(valid, mi.UInt32(pi.prim_index), 0)
+    n = dr.gather(mi.Vector3f, d["tri_normal"], tri, valid)
+    back = dr.dot(ray_d, n) > 0
+    return valid, tri, n, back, tri * 2 + dr.select(back, mi.UInt32(1), mi.UInt32(0))
+
+
 class _Hit:
     """Where a ray landed on the solution: triangle, side, barycentrics, element, tree node."""
 
@@ -74,11 +87,7 @@ class _Hit:
         import drjit as dr
         import mitsuba as mi
 
-        valid = active & pi.is_valid()
-        tri = dr.select(valid, mi.UInt32(pi.prim_index), 0)
-        n = dr.gather(mi.Vector3f, d["tri_normal"], tri, valid)
-        back = dr.dot(ray_d, n) > 0
-        side_slot = tri * 2 + dr.select(back, mi.UInt32(1), mi.UInt32(0))
+        valid, tri, n, back, side_slot = _side_hit(d, pi, ray_d, active)
         patch = dr.gather(mi.Int32, d["patch_of_side"], side_slot, valid)
         valid &= patch >= 0
         b1, b2 = pi.prim_uv.x, pi.prim_uv.y
@@ -164,12 +173,21 @@ def _register():
     if _registered:
         return
 
-    class RadiosityIntegrator(mi.SamplingIntegrator):
-        """hradio's solution at the first hit of each camera ray (``smooth``, ``flat``, ``albedo``)."""
+    class SolutionIntegrator(mi.SamplingIntegrator):
+        """An integrator that reads ``data`` (:func:`render_data`), set after loading."""
 
         def __init__(self, props):
             super().__init__(props)
             self.data = None
+
+        def aov_names(self):
+            return []
+
+        def to_string(self):
+            return f"Hradio{type(self).__name__}[mode={self.data and self.data['mode']}]"
+
+    class RadiosityIntegrator(SolutionIntegrator):
+        """hradio's solution at the first hit of each camera ray (``smooth``, ``flat``, ``albedo``)."""
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
             d = self.data
@@ -182,18 +200,8 @@ def _register():
                 value = (hit.emission(d) + rho * hit.irradiance(d, d["mode"] == "smooth")) * dr.inv_pi
             return mi.Spectrum(dr.select(hit.valid, value, 0.0)), pi.is_valid(), []
 
-        def aov_names(self):
-            return []
-
-        def to_string(self):
-            return "HradioRadiosityIntegrator[]"
-
-    class GatherIntegrator(mi.SamplingIntegrator):
+    class GatherIntegrator(SolutionIntegrator):
         """Final gather at each camera hit (``gather``; see the module docstring)."""
-
-        def __init__(self, props):
-            super().__init__(props)
-            self.data = None
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
             d = self.data
@@ -219,12 +227,6 @@ def _register():
                     indirect += _cosine_emission(d, scene, x, n, wo, hit.valid) / d["light_samples"]
             value = (hit.emission(d) + rho * (direct + indirect)) * dr.inv_pi
             return mi.Spectrum(dr.select(hit.valid, value, 0.0)), pi.is_valid(), []
-
-        def aov_names(self):
-            return []
-
-        def to_string(self):
-            return "HradioGatherIntegrator[]"
 
     mi.register_integrator("hradio_radiosity", lambda props: RadiosityIntegrator(props))
     mi.register_integrator("hradio_gather", lambda props: GatherIntegrator(props))
@@ -291,11 +293,7 @@ def _cosine_emission(d, scene, x, n, wo, active):
     if lights is None:
         return mi.Color3f(0.0)
     pi = scene.ray_intersect_preliminary(mi.Ray3f(x, wo), coherent=False, active=active)
-    valid = active & pi.is_valid()
-    tri = dr.select(valid, mi.UInt32(pi.prim_index), 0)
-    nt = dr.gather(mi.Vector3f, d["tri_normal"], tri, valid)
-    back = dr.dot(wo, nt) > 0
-    slot = tri * 2 + dr.select(back, mi.UInt32(1), mi.UInt32(0))
+    valid, _, nt, _, slot = _side_hit(d, pi, wo, active)
     pdf_area = dr.gather(mi.Float, lights["pdf_area"], slot, valid)
     E = dr.gather(mi.Color3f, lights["side_emission"], slot, valid)
     cos_y = dr.abs(dr.dot(nt, wo))

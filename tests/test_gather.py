@@ -15,14 +15,8 @@ import hradio
 from builders import SCENES
 
 
-@pytest.fixture(scope="module")
-def furnace_solution():
-    scene = hradio.load_scene(SCENES / "furnace-box.xml")
-    return hradio.solve(scene, method="hierarchical", max_edge=0.25, rtol=1e-9)
-
-
 @pytest.mark.parametrize("indirect", ["solution", "rays"])
-def test_furnace_gather_is_unbiased(furnace_solution, indirect):
+def test_furnace_gather_is_unbiased(indirect):
     """Furnace (scenes/furnace-box.xml header): B = 2 everywhere, so L = 2 / pi = 0.63662 in every
     pixel. The gather's direct light from every face (E = 1, one light sample per camera sample)
     is noisy but unbiased: D = 1 in the mean, I = 1 (solution) or B - E = 1 at every ray's hit.
@@ -30,7 +24,8 @@ def test_furnace_gather_is_unbiased(furnace_solution, indirect):
     samples' noise: about 30% relative per sample, over 262k samples ~0.06%, with the solution's
     own error of 1e-6), and no pixel may be off by more than 25% (the noise of 64 samples per
     pixel, about 4% per pixel, stays far below it)."""
-    img = furnace_solution.render(0, mode="gather", spp=64, indirect=indirect)
+    furnace = hradio.solve(hradio.load_scene(SCENES / "furnace-box.xml"), max_edge=0.25, rtol=1e-9)
+    img = furnace.render(0, mode="gather", spp=64, indirect=indirect)
     assert np.isfinite(img).all()
     assert abs(img.mean() / (2.0 / np.pi) - 1.0) < 5e-3, img.mean()
     assert np.abs(img / (2.0 / np.pi) - 1.0).max() < 0.25
