@@ -49,9 +49,10 @@ def test_readme_has_the_blocks_it_promises():
 
 
 def test_python_blocks_run_as_written(scratch):
+    namespace = {"__name__": "readme"}  # one session: later blocks use what earlier ones made
     for kind, body in BLOCKS:
         if kind == "python":
-            exec(compile(body, "README.md", "exec"), {"__name__": "readme"})
+            exec(compile(body, "README.md", "exec"), namespace)
     assert (scratch / "cbox.exr").stat().st_size > 0 and (scratch / "cbox.npz").is_file()
 
 

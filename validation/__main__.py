@@ -75,6 +75,8 @@ def parser() -> argparse.ArgumentParser:
     sweep.add_argument("--reference-spp", type=int, default=None)
     sweep.add_argument("--method", choices=("dense", "hierarchical"), action="append",
                        help="hradio method to sweep (repeatable; default both)")
+    sweep.add_argument("--mode", choices=("smooth", "flat", "gather"), action="append",
+                       help="hradio render mode (repeatable; default smooth and gather)")
     sweep.add_argument("--no-progress", action="store_true")
     return parser
 
@@ -103,11 +105,12 @@ def main(argv=None) -> int:
             print(f"{case.name}: references written")
         return 0
 
-    from .sweep import DEFAULT_METHODS, DEFAULT_SPPS, format_table, run_sweep
+    from .sweep import DEFAULT_METHODS, DEFAULT_MODES, DEFAULT_SPPS, format_table, run_sweep
 
     table = run_sweep(case_registry.CASES[args.case], args.output, max_edges=args.max_edge,
                       eps_values=args.eps, spps=args.spp or DEFAULT_SPPS, reference_spp=args.reference_spp,
-                      methods=tuple(args.method or DEFAULT_METHODS), progress=progress)
+                      methods=tuple(args.method or DEFAULT_METHODS), modes=tuple(args.mode or DEFAULT_MODES),
+                      progress=progress)
     print(format_table(table))
     return 0
 

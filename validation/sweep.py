@@ -1,14 +1,16 @@
-"""Error against wall-clock time: hradio's two solvers over their resolutions, Mitsuba over spp.
+"""Error against wall-clock time: hradio's solvers and render modes over their resolutions,
+Mitsuba over spp.
 
-For one case, hradio's dense solver (over ``max_edge``), its hierarchical solver (over ``eps``)
-and Mitsuba's path tracer (over spp) are measured against one high-spp Mitsuba reference of the
-same Scene and sensor (``reference_spp`` samples, by default the larger of 4x the case's and 8x the
-largest swept spp; its own seed; cached): hradio's mean CIEDE2000 at each
-``max_edge`` (seconds = solve + render), Mitsuba's at each spp (seconds = ``mi.render`` of a fresh
-seed, after a warm-up render so kernel compilation is not counted; hradio's first solve is
-preceded by an untimed warm-up solve for the same reason). The chart ``sweep.png`` plots all
-three on log-log axes with the target mean CIEDE2000 of 1.0; ``sweep.json`` holds the table and the
-seconds each method needs to reach the target, interpolated linearly in log(seconds) against
+For one case, hradio's dense solver (over ``max_edge``), its hierarchical solver (over ``eps``),
+each shown smooth and with the per-pixel final gather (``mode="gather"``), and Mitsuba's path
+tracer (over spp) are measured against one high-spp Mitsuba reference of the same Scene and
+sensor (``reference_spp`` samples, by default the larger of 4x the case's and 8x the largest
+swept spp; its own seed; cached): hradio's mean CIEDE2000 at each setting (seconds = solve +
+render of that mode at its default spp), Mitsuba's at each spp (seconds = ``mi.render`` of a
+fresh seed, after a warm-up render so kernel compilation is not counted; hradio's first solve
+is preceded by an untimed warm-up for the same reason). The chart ``sweep.png`` plots them all
+on log-log axes with the targets :data:`TARGETS`; ``sweep.json`` holds the table and the seconds
+each series needs to reach each target, interpolated linearly in log(seconds) against
 log(error) between the two measurements that straddle it (the first crossing), or ``"not
 reached"``.
 """
@@ -26,6 +28,10 @@ from .cases import Case
 
 #: Mean CIEDE2000 that counts as "converged" (about one just-noticeable difference).
 TARGET_DELTA_E = 1.0
+#: The targets the sweep reports seconds to reach: one just-noticeable difference, and half.
+TARGETS = (1.0, 0.5)
+#: hradio render modes swept by default (each at its default spp, hradio.render.DEFAULT_SPP).
+DEFAULT_MODES = ("smooth", "gather")
 #: Default hradio max_edge values, as fractions of the scene's bounding-box diagonal.
 DEFAULT_EDGE_FRACTIONS = (1 / 4, 1 / 8, 1 / 16, 1 / 32)
 #: Default refinement thresholds swept for the hierarchical solver (hradio.solve's ``eps``).
@@ -58,7 +64,7 @@ def seconds_to_target(seconds, errors, target: float = TARGET_DELTA_E):
 
 
 def run_sweep(case: Case, output_dir, *, max_edges=None, eps_values=None, spps=DEFAULT_SPPS,
-              reference_spp: int | None = None, methods=DEFAULT_METHODS,
+              reference_spp: int | None = None, methods=DEFAULT_METHODS, modes=DEFAULT_MODES,
               progress: bool = True) -> dict:
     """Run the sweep for ``case``; write ``sweep.png`` and ``sweep.json`` into ``output_dir`` and
     return the table (see the module docstring).
@@ -93,17 +99,21 @@ def run_sweep(case: Case, output_dir, *, max_edges=None, eps_values=None, spps=D
             setting, values = "eps", list(eps_values or DEFAULT_EPS_VALUES)
         else:
             setting, values = "max_edge", list(max_edges or [scene.scale * f for f in DEFAULT_EDGE_FRACTIONS])
-        warm = solve_options(case, method, **{setting: float(values[0])})
-        hradio.solve(scene, **warm).render(case.sensor, mode=case.render_mode, spp=1)  # compile kernels
+        warm = hradio.solve(scene, **solve_options(case, method, **{setting: float(values[0])}))
+        for mode in modes:  # compile the kernels
+            warm.render(case.sensor, mode=mode, spp=1)
         for value in tqdm(values, desc=f"hradio {method} sweep", disable=not progress):
             clock = time.perf_counter()
             solution = hradio.solve(scene, **solve_options(case, method, **{setting: float(value)}))
-            image = solution.render(case.sensor, mode=case.render_mode, spp=case.render_spp)
-            seconds = time.perf_counter() - clock
-            error = m.image_metrics(image, truth, emitter_mask=mask).delta_e_mean
-            hradio_rows.append({"method": method, "setting": setting, "value": float(value),
-                                "n_elements": int(len(solution.radiosity)),
-                                "seconds": seconds, "delta_e_mean": error})
+            solve_seconds = time.perf_counter() - clock
+            for mode in modes:
+                clock = time.perf_counter()
+                image = solution.render(case.sensor, mode=mode)
+                seconds = solve_seconds + time.perf_counter() - clock
+                error = m.image_metrics(image, truth, emitter_mask=mask).delta_e_mean
+                hradio_rows.append({"method": f"{method} {mode}", "setting": setting, "value": float(value),
+                                    "n_elements": int(len(solution.radiosity)),
+                                    "seconds": seconds, "delta_e_mean": error})
 
     mi_scene = mitsuba_scene(scene)
     sensor = scene_sensor(scene, case.sensor)
@@ -117,13 +127,15 @@ def run_sweep(case: Case, output_dir, *, max_edges=None, eps_values=None, spps=D
         error = m.image_metrics(image, truth, emitter_mask=mask).delta_e_mean
         mitsuba_rows.append({"spp": int(spp), "seconds": seconds, "delta_e_mean": error})
 
-    def reach(rows):
-        t = seconds_to_target([r["seconds"] for r in rows], [r["delta_e_mean"] for r in rows])
+    def reach(rows, target):
+        t = seconds_to_target([r["seconds"] for r in rows], [r["delta_e_mean"] for r in rows], target)
         return "not reached" if t is None else t
 
-    reached = {f"hradio {mth}": reach([r for r in hradio_rows if r["method"] == mth]) for mth in methods}
-    reached["mitsuba"] = reach(mitsuba_rows)
-    table = {"case": case.name, "reference_spp": reference_spp, "target_delta_e": TARGET_DELTA_E,
+    series = {f"hradio {name}": [r for r in hradio_rows if r["method"] == name]
+              for name in dict.fromkeys(r["method"] for r in hradio_rows)}
+    series["mitsuba"] = mitsuba_rows
+    reached = {str(target): {name: reach(rows, target) for name, rows in series.items()} for target in TARGETS}
+    table = {"case": case.name, "reference_spp": reference_spp, "targets": list(TARGETS),
              "hradio": hradio_rows, "mitsuba": mitsuba_rows, "seconds_to_target": reached}
     _write(output_dir, table)
     return table
@@ -139,9 +151,10 @@ def format_table(table: dict) -> str:
     for r in table["mitsuba"]:
         lines.append(f"{'mitsuba':20} {'spp ' + str(r['spp']):>16} {'':>9} {r['seconds']:10.3f} "
                      f"{r['delta_e_mean']:10.3f}")
-    for name, t in table["seconds_to_target"].items():
-        shown = t if isinstance(t, str) else f"{t:.3f} s"
-        lines.append(f"seconds to mean dE00 {table['target_delta_e']}: {name} {shown}")
+    for target, by_series in table["seconds_to_target"].items():
+        for name, t in by_series.items():
+            shown = t if isinstance(t, str) else f"{t:.3f} s"
+            lines.append(f"seconds to mean dE00 {target}: {name} {shown}")
     return "\n".join(lines)
 
 
@@ -170,8 +183,8 @@ def _write(output_dir: Path, table: dict) -> None:
         for r in rows:
             axes.annotate(f"{r[label_key]:.3g}", (r["seconds"], r["delta_e_mean"]),
                           textcoords="offset points", xytext=(4, 4), fontsize=7)
-    axes.axhline(table["target_delta_e"], color="0.5", linestyle="--",
-                 label=f"mean CIEDE2000 = {table['target_delta_e']}")
+    for target, style in zip(table["targets"], ("--", ":")):
+        axes.axhline(target, color="0.5", linestyle=style, label=f"mean CIEDE2000 = {target}")
     axes.set_xlabel("wall-clock seconds")
     axes.set_ylabel("mean CIEDE2000 against the reference")
     axes.set_title(f"{table['case']}: error against time")
