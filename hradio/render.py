@@ -347,6 +347,8 @@ def render_solution(solution, sensor, *, mode: str = "smooth", spp: int | None =
 
     spp = int(spp)
     passes = [min(PASS_SPP, spp - s) for s in range(0, spp, PASS_SPP)]
+    if mode == "gather":
+        sensor = stratified(sensor, passes[0])
     acc = None
     for k, n in enumerate(tqdm(passes, desc="render", disable=not progress, leave=False, unit="pass")):
         image = np.array(mi.render(solution.ray_scene(), sensor=sensor, integrator=integrator, spp=n,
@@ -354,6 +356,19 @@ def render_solution(solution, sensor, *, mode: str = "smooth", spp: int | None =
         acc = image * n if acc is None else acc + image * n
     dr.sync_thread()
     return (acc / spp).astype(np.float32)[..., :3]
+
+
+def stratified(sensor, spp: int):
+    """``sensor`` with a multi-jittered sampler of ``spp`` samples per pixel (Kensler 2013):
+    the gather's light and cosine samples are then stratified over each pixel's samples, which
+    on the Cornell box halves the gather's noise at equal spp. A sensor that
+    :func:`hradio.sensors.describe_sensor` cannot describe is used as it is."""
+    from .sensors import describe_sensor, sensor_from_description
+
+    try:
+        return sensor_from_description(describe_sensor(sensor), sampler={"type": "multijitter", "sample_count": int(spp)})
+    except Exception:  # an exotic sensor: keep its own sampler
+        return sensor
 
 
 def make_integrator(data: dict):

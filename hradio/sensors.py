@@ -54,8 +54,9 @@ def describe_sensor(sensor) -> dict:
     return desc
 
 
-def sensor_from_description(desc: dict):
-    """A Mitsuba sensor from :func:`describe_sensor`'s dict."""
+def sensor_from_description(desc: dict, *, sampler: dict | None = None):
+    """A Mitsuba sensor from :func:`describe_sensor`'s dict (with ``sampler``, a Mitsuba sampler
+    dict, instead of the default independent sampler)."""
     import mitsuba as mi
 
     from .backend import ensure_variant
@@ -89,6 +90,8 @@ def sensor_from_description(desc: dict):
     if "principal_point_offset_x" in desc:
         d["principal_point_offset_x"] = desc["principal_point_offset_x"]
         d["principal_point_offset_y"] = desc["principal_point_offset_y"]
+    if sampler is not None:
+        d["sampler"] = sampler
     return mi.load_dict(d)
 
 

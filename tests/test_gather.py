@@ -49,7 +49,8 @@ def test_gather_direct_light_is_the_solution_s_direct_light():
 
 def test_gather_integrator_runs_through_mi_render_with_any_sensor():
     """The gather is a registered Mitsuba integrator: mi.render with the solution's ray scene and
-    a sensor of one's own (not the scene's) gives the same image as Solution.render with it."""
+    a sensor of one's own (not the scene's) gives the same image as Solution.render with it (which
+    renders the gather through a multi-jittered sampler: the sensor here has one already)."""
     import mitsuba as mi
 
     scene = hradio.load_scene(SCENES / "cornell-box.xml")
@@ -57,7 +58,8 @@ def test_gather_integrator_runs_through_mi_render_with_any_sensor():
     sensor = mi.load_dict({"type": "perspective", "fov": 40,
                            "to_world": mi.ScalarTransform4f().look_at(origin=[278, 273, -600], target=[278, 273, 0],
                                                                       up=[0, 1, 0]),
-                           "film": {"type": "hdrfilm", "width": 32, "height": 24}})
+                           "film": {"type": "hdrfilm", "width": 32, "height": 24},
+                           "sampler": {"type": "multijitter", "sample_count": 4}})
     direct = np.array(mi.render(sol.ray_scene(), sensor=sensor, integrator=sol.integrator("gather"), spp=4, seed=3))
     via = sol.render(sensor, mode="gather", spp=4, seed=3)
     assert direct.shape[:2] == (24, 32)
