@@ -101,10 +101,12 @@ class ClusterRefinement:
         return sum(part.n_links for part in self._negligible)
 
     def refine(self, nodes, B, reflectance_max, *, eps, total_power, max_new: int | None = None, Bx=None,
-               spread=None, min_area=None):
+               spread=None, min_area=None, allowed_error=None):
         """One pass: open the cluster links that must or should be opened. Returns the new
         element <- element pairs (receiver, source) for the element-link evaluator, and whether
-        anything changed."""
+        anything changed. ``allowed_error(radiosity, area)``: the power error [W] each link may
+        make, from its receiver's radiosity (max over channels) and area (the refinement
+        oracle's, :mod:`hradio.refine`); default ``eps * total_power`` for every link."""
         if self._wake:
             self._wake = False
             if self._hidden or self._negligible:
@@ -129,6 +131,10 @@ class ClusterRefinement:
         # negligible power from its source (rho_R min(P_S, A_R Bmax_S) bounds it) is left
         # unopened and carries nothing: it waits with the hidden links and is tested again with
         # the next radiosity (NEGLIGIBLE_SHARE = 0 turns it off)
+        allowed = eps * total_power
+        if allowed_error is not None:
+            area = self._area(L.receiver, nodes)
+            allowed = allowed_error(self._source_power(L.receiver, nodes, B, Bx) / np.maximum(area, 1e-300), area)
         negligible = ~admissible & (NEGLIGIBLE_SHARE > 0)
         if negligible.any():
             A_R = self._area(L.receiver, nodes)
@@ -138,8 +144,8 @@ class ClusterRefinement:
         if negligible.any():
             bound = rho * np.minimum(self._source_power(L.source, nodes, B, Bx),
                                      A_R * self._max_radiosity(L.source, nodes, B, Bx, spread))
-            negligible &= bound < NEGLIGIBLE_SHARE * eps * total_power
-        open_ = (~admissible & ~negligible) | (admissible & (err > eps * total_power))
+            negligible &= bound < NEGLIGIBLE_SHARE * allowed
+        open_ = (~admissible & ~negligible) | (admissible & (err > allowed))
         if max_new is not None:  # the link budget: open only the worst links it still allows
             counts = self.ct.child_ptr[1:] - self.ct.child_ptr[:-1]
             end = np.where(L.receiver < 0, L.receiver, L.source)

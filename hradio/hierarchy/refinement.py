@@ -81,6 +81,8 @@ class Refinement:
         self.streams, self.seconds, self.bar = streams, seconds, progress_bar
         self.passes = 0
         self.budget_hit = False
+        #: area of all patches [scene units^2] (the roots')
+        self.total_area = float(h.nodes.areas[: h.patches.n_patches].sum())
 
     def n_all_links(self, settled=()) -> int:
         """Links held, as counted against the budget: element links (live, ``settled`` this
@@ -89,6 +91,11 @@ class Refinement:
         n_hidden = sum(part.n_links for part in self.hidden) + (cl.n_hidden if cl is not None else 0)
         return (self.links.n_links + sum(part.n_links for part in settled) + (cl.links.n_links if cl is not None else 0)
                 + int(n_hidden * HIDDEN_LINK_SHARE))
+
+    def _allowed_error(self, radiosity, area):
+        """The oracle's allowed power error [W] for receivers of ``radiosity`` and ``area``."""
+        return self.oracle.allowed_error(radiosity, area, eps=self.eps, total_power=self.total_power,
+                                         total_area=self.total_area)
 
     def _evaluate(self, receiver, source) -> Links:
         """New element links receiver <- source (both ways of a pair are separate links)."""
@@ -137,7 +144,7 @@ class Refinement:
         t1 = time.perf_counter()
         er, es, cl_changed = cl.refine(h.nodes, h.B, h.nodes.reflectance.max(axis=1), Bx=h.Bx, eps=self.eps,
                                        total_power=self.total_power, max_new=self.link_budget - self.n_all_links(settled),
-                                       spread=h.spread, min_area=self.min_area)
+                                       spread=h.spread, min_area=self.min_area, allowed_error=self._allowed_error)
         self.budget_hit |= cl.budget_limited
         if er.size:
             new = self._evaluate(er, es)
@@ -153,7 +160,8 @@ class Refinement:
         h, links = self.h, self.links
         can_split = h.nodes.areas / 4.0 >= self.min_area * (1 - 1e-9)
         refine, split_rcv = self.oracle(links, h.nodes.areas, h.nodes.reflectance, h.Bx, h.spread, eps=self.eps,
-                                        total_power=self.total_power, can_split=can_split, n_rays=self.n_rays)
+                                        total_power=self.total_power, can_split=can_split, n_rays=self.n_rays,
+                                        total_area=self.total_area)
         room = (self.link_budget - self.n_all_links(settled)) // 3  # a refined link becomes four
         if refine.sum() > max(room, 0):  # refine the worst links the budget still allows
             self.budget_hit = True

@@ -1,17 +1,22 @@
 """Refinement oracles for hierarchical radiosity: which links to split, and which end.
 
 ``REFINE_ORACLES`` maps a name to an oracle class; an oracle is called as
-``oracle(links, nodes, radiosity, spread, eps, total_power, can_split)`` and returns
-``(refine, split_receiver)`` boolean arrays over the links (see
-:class:`hradio.refine.hanrahan1991.BFOracle`). Register new ones with :func:`register_oracle`.
+``oracle(links, node_area, node_reflectance, radiosity, spread, eps=, total_power=, can_split=,
+n_rays=, total_area=)`` and returns ``(refine, split_receiver)`` boolean arrays over the links,
+leaving each link's error (in W, comparable with ``eps * total_power``) in ``last_error``; its
+``default_eps`` is the solver's default ``eps``. ``bf``: :class:`hradio.refine.hanrahan1991.BFOracle`
+(errors against the scene's emitted power); ``relative``:
+:class:`hradio.refine.relative.RelativeOracle` (against each receiver's radiosity). Register new
+ones with :func:`register_oracle`.
 """
 
 from __future__ import annotations
 
 from ..registry import check_choice
 from .hanrahan1991 import BFOracle
+from .relative import RelativeOracle
 
-REFINE_ORACLES = {"bf": BFOracle}
+REFINE_ORACLES = {"bf": BFOracle, "relative": RelativeOracle}
 
 
 def register_oracle(name: str, oracle_class) -> None:

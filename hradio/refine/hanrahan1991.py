@@ -35,26 +35,45 @@ from __future__ import annotations
 import numpy as np
 
 
+def transfer_error(links, node_area, node_reflectance, radiosity, radiosity_spread, *, n_rays) -> np.ndarray:
+    """error_rs [W] of every link (the module docstring's estimate)."""
+    r, s = links.receiver, links.source
+    Bs = radiosity[s].max(axis=1)
+    partial = (links.visibility > 0) & (links.visibility < 1)
+    u = np.where(partial, 1.0, 1.0 / (n_rays + 2.0))
+    rho = node_reflectance[r].max(axis=1)
+    H = links.visibility
+    return rho * node_area[r] * (
+        Bs * (H * (links.spread + links.quadrature_error) + links.unoccluded * u)
+        + links.form_factor * radiosity_spread[s].max(axis=1)
+    )
+
+
+def split_ends(links, node_area, can_split, over):
+    """(refine, split_receiver): refine the links ``over`` their threshold that have an end
+    above the minimum area; split the larger end unless it is at the minimum area."""
+    r, s = links.receiver, links.source
+    splittable_r = can_split[r]
+    splittable_s = can_split[s]
+    refine = over & (splittable_r | splittable_s)
+    larger_is_receiver = node_area[r] >= node_area[s]
+    split_receiver = np.where(splittable_r & splittable_s, larger_is_receiver, splittable_r)
+    return refine, split_receiver
+
+
 class BFOracle:
     """The BF oracle above; returns (refine, split_receiver) masks over the links."""
 
     name = "bf"
+    #: default ``eps``: a fraction of the scene's total emitted power
+    default_eps = 1.7e-5
 
-    def __call__(self, links, node_area, node_reflectance, radiosity, radiosity_spread, *, eps, total_power, can_split, n_rays):
-        r, s = links.receiver, links.source
-        Bs = radiosity[s].max(axis=1)
-        partial = (links.visibility > 0) & (links.visibility < 1)
-        u = np.where(partial, 1.0, 1.0 / (n_rays + 2.0))
-        rho = node_reflectance[r].max(axis=1)
-        H = links.visibility
-        err = rho * node_area[r] * (
-            Bs * (H * (links.spread + links.quadrature_error) + links.unoccluded * u)
-            + links.form_factor * radiosity_spread[s].max(axis=1)
-        )
-        splittable_r = can_split[r]
-        splittable_s = can_split[s]
-        refine = (err > eps * total_power) & (splittable_r | splittable_s)
+    def allowed_error(self, receiver_radiosity, receiver_area, *, eps, total_power, **_):
+        """The power error [W] a link may make: eps P, whatever its receiver."""
+        return eps * total_power
+
+    def __call__(self, links, node_area, node_reflectance, radiosity, radiosity_spread, *, eps, total_power, can_split,
+                 n_rays, **_):
+        err = transfer_error(links, node_area, node_reflectance, radiosity, radiosity_spread, n_rays=n_rays)
         self.last_error = err
-        larger_is_receiver = node_area[r] >= node_area[s]
-        split_receiver = np.where(splittable_r & splittable_s, larger_is_receiver, splittable_r)
-        return refine, split_receiver
+        return split_ends(links, node_area, can_split, err > eps * total_power)

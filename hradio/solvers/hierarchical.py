@@ -24,6 +24,7 @@ options are :class:`hradio.solvers.options.HierarchicalOptions`; the statuses ar
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -186,7 +187,9 @@ def solve_hierarchical(scene: Scene, *, callback=None, progress: bool = False, *
     from tqdm import tqdm
 
     opts = HierarchicalOptions(**options)
-    get_oracle(opts.oracle)  # an unknown name fails before anything is computed
+    oracle = get_oracle(opts.oracle)  # an unknown name fails before anything is computed
+    if opts.eps is None:
+        opts = dataclasses.replace(opts, eps=oracle.default_eps)
     link_budget, max_final_pairs = opts.budgets()
     seconds = {"initial_links": 0.0, "refine": 0.0, "links": 0.0, "solve": 0.0, "final_gather": 0.0, "closure": 0.0}
     t_start = time.perf_counter()
@@ -194,6 +197,10 @@ def solve_hierarchical(scene: Scene, *, callback=None, progress: bool = False, *
     refinement, sampler, n_initial = _start(scene, opts, link_budget, seconds, bar)
     h = refinement.h
     sweeps = Sweeps(h, refinement.clustering, opts, seconds, callback)
+    if getattr(oracle, "needs_radiosity", False):  # an oracle relative to the receivers' light
+        t0 = time.perf_counter()  # sees it from the initial links first, not only the emitters
+        sweeps.run(refinement.links, max(opts.rtol, INTERMEDIATE_RTOL))
+        seconds["solve"] += time.perf_counter() - t0
     rounds = 0
     while True:
         # ---- refine with the current radiosity

@@ -14,16 +14,18 @@ import dataclasses
 import numpy as np
 
 from ..mesh import patches_of
+from ..refine.hanrahan1991 import BFOracle
 from ..scene import Scene
 
 #: Default minimum element area, as a fraction of the total area of all patches.
 MIN_AREA_FRACTION = 1e-5
 #: Scenes with more patches than this are clustered by default.
 CLUSTER_MIN_PATCHES = 512
-#: Default refinement threshold: a link is refined when it may misplace more than this fraction
-#: of the scene's total emitted power. At 1.7e-5 the Cornell box's image at the command line's
-#: defaults is no worse than the dense solver's (CIEDE2000 0.948 against 0.952; 2e-5 gave 0.980).
-DEFAULT_EPS = 1.7e-5
+#: Default refinement threshold of the ``bf`` oracle: a link is refined when it may misplace more
+#: than this fraction of the scene's total emitted power. At 1.7e-5 the Cornell box's image at
+#: the command line's defaults is no worse than the dense solver's (CIEDE2000 0.948 against
+#: 0.952; 2e-5 gave 0.980).
+DEFAULT_EPS = BFOracle.default_eps
 #: Links per patch at eps = 1e-3 and their growth eps^-LINKS_EPS_EXPONENT, used by
 #: :func:`estimate`, fitted to the modern hall with clustering, the negligible near field and
 #: closure (57,192 patches: 5.35M links at eps 1.7e-5, 5.39M at 1e-5; the lamp holders' near
@@ -52,10 +54,11 @@ class HierarchicalOptions:
 
     Refinement
     ----------
-    eps : float
-        Refinement threshold as a fraction of the scene's total emitted power (default
-        ``DEFAULT_EPS``): a link whose estimated error of transferred power exceeds ``eps * P``
-        is refined.
+    eps : float, optional
+        Refinement threshold, in the oracle's terms: for ``bf`` a fraction of the scene's total
+        emitted power (a link whose estimated error of transferred power exceeds ``eps * P`` is
+        refined), for ``relative`` a fraction of each receiver's radiosity. Default: the
+        oracle's ``default_eps`` (``bf``: ``DEFAULT_EPS``).
     min_area : float, optional
         No element is split below this area (scene units^2); default ``MIN_AREA_FRACTION`` of
         the total area, or with ``max_edge`` the area of the smallest element of the base mesh.
@@ -79,7 +82,9 @@ class HierarchicalOptions:
     seed : int
         Visibility sampler seed: the same seed gives the same links and radiosity bit for bit.
     oracle : str
-        Name in :data:`hradio.refine.REFINE_ORACLES` (default ``"bf"``).
+        Name in :data:`hradio.refine.REFINE_ORACLES` (default ``"bf"``): ``"bf"`` bounds each
+        link's power error by eps P (Hanrahan et al. 1991), ``"relative"`` by eps times its
+        receiver's radiosity (:mod:`hradio.refine.relative`).
     clustering : bool, optional
         Start from one link, the root cluster to itself, over an octree of clusters
         (:mod:`hradio.clusters`; Smits et al. 1994, Sillion 1995) instead of linking every
@@ -129,7 +134,7 @@ class HierarchicalOptions:
         ``DEFAULT_MEMORY_LIMIT``.
     """
 
-    eps: float = DEFAULT_EPS
+    eps: float | None = None
     min_area: float | None = None
     max_edge: float | None = None
     max_refinements: int = 256
@@ -150,7 +155,7 @@ class HierarchicalOptions:
     def __post_init__(self):
         from .state import check_stopping
 
-        if not self.eps > 0:
+        if self.eps is not None and not self.eps > 0:
             raise ValueError(f"eps must be > 0, got {self.eps!r}")
         check_stopping(self.rtol, self.max_iterations)
         if self.acceleration not in ACCELERATIONS:
