@@ -41,7 +41,7 @@ PASS_SPP = 16
 #: Default samples per pixel of :meth:`hradio.Solution.render` per mode: enough that the
 #: render's own noise and aliasing stay well below the solution's error (measured on the
 #: Cornell box: see benchmarks/RESULTS.md).
-DEFAULT_SPP = {"smooth": 16, "flat": 16, "albedo": 16, "gather": 256}
+DEFAULT_SPP = {"smooth": 16, "flat": 16, "albedo": 16, "gather": 64}
 #: Self-intersection offset of the gather's secondary rays, relative to the scene's diagonal
 #: (the visibility's own, :data:`hradio.visibility.RELATIVE_OFFSET`).
 RAY_OFFSET = 1e-5
