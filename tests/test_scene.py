@@ -294,6 +294,38 @@ def test_front_agrees_with_mitsuba_shading_frame():
     assert np.all(np.einsum("ij,ij->i", sh[valid], n[valid]) > 0)
 
 
+def mitsuba_normals_facing(shape, points, normals):
+    """Whether Mitsuba's normal of ``shape`` faces each of ``normals`` where a ray from
+    ``points`` + 0.2 ``normals`` (outside a radius-0.7 surface on the side the normal points to)
+    travelling along -``normals`` hits it near the point; every ray must hit."""
+    o, d = (points + 0.2 * normals).T.astype(np.float32), (-normals).T.astype(np.float32)
+    ray = mi.Ray3f(mi.Point3f(*o), mi.Vector3f(*d))
+    si = shape.ray_intersect(ray)
+    assert np.all(np.asarray(si.is_valid()))
+    n = np.stack([np.asarray(si.n[i]) for i in range(3)], 1)
+    return np.einsum("ij,ij->i", n, normals) > 0
+
+
+@pytest.mark.parametrize("kind", ["sphere", "disk", "cylinder"])
+@pytest.mark.parametrize("mirror", [[-1, 1, 1], [1, 1, -1], [-1, -1, -1], [-1, -1, 1]])
+@pytest.mark.parametrize("flip", [False, True])
+def test_mirrored_analytic_front_and_export_agree_with_mitsuba(kind, mirror, flip):
+    """A to_world that may mirror (negative determinant, or -1 -1 1: a rotation): hradio's front
+    is the side Mitsuba's normal points to, and the exported shape has the same normal. Mitsuba
+    (sphere.cpp, cylinder.cpp) turns a mirroring to_world into a negative radius and toggles its
+    flip flag (``has_flipped_normals``), which negates the sphere's normalize(p - centre) and
+    the cylinder's dp_du x dp_dv, whose world cross product the mirror itself reverses."""
+    radius = np.array(mirror, dtype=float) * 0.7
+    scale = radius.tolist() if kind != "cylinder" else [radius[0], radius[1], 1.7 * mirror[2]]
+    shape = {"type": kind, "to_world": placed(scale), "flip_normals": flip}
+    s = load_quiet(scene_of(s=shape))
+    r, _ = rows(s, "s")
+    c, n = s.vertices[r].mean(1), s.normals[r]
+    assert np.all(mitsuba_normals_facing(mi.load_dict(shape), c, n))
+    exported = [sh for sh in mi.load_dict(s.to_mitsuba_dict()).shapes() if sh.id() == "s"]
+    assert np.all(mitsuba_normals_facing(exported[0], c, n))
+
+
 # ------------------------------------------------------------------ textures
 def test_checkerboard_average_and_reflectance_at():
     # checkerboard.cpp: color0 where (u mod 1 > 0.5) == (v mod 1 > 0.5), else color1.

@@ -29,7 +29,7 @@ from .materials import NON_DIFFUSE_POLICIES, Albedo, map_bsdf, mapped_bsdf
 from .meshes import mesh_geometry
 from .model import BACK, FRONT, Scene, ShapeInfo
 from .plugins import BSDF_TYPES, EMITTER_TYPES, SHAPE_KINDS, child_objects, plugin_name
-from .tessellation import ANALYTIC_KINDS, cross_area, tessellate
+from .tessellation import ANALYTIC_KINDS, cross_area, flip_normals_parameter, tessellate
 from .textures import area_average, constant_value
 
 #: A triangle whose area is below this fraction of scale^2 (scale = scene bounding box diagonal)
@@ -323,10 +323,11 @@ class _Importer:
             return None
         if kind in ANALYTIC_KINDS:
             to_world = np.array(_to_world(shape), dtype=np.float64)
-            tris, uvs, text = tessellate(kind, to_world, shape.has_flipped_normals(),
-                                         self.tolerance)
+            flipped = shape.has_flipped_normals()
+            tris, uvs, text = tessellate(kind, to_world, flipped, self.tolerance)
             return ({"kind": kind, "to_world": to_world,
-                     "flip_normals": shape.has_flipped_normals()}, tris, uvs, text)
+                     "flip_normals": flip_normals_parameter(kind, to_world, flipped)},
+                    tris, uvs, text)
         g = mesh_geometry(shape)
         tris = g["vertices"][g["faces"]]
         uvs = (g["texcoords"][g["faces"]] if g["texcoords"] is not None

@@ -7,8 +7,12 @@ image of the unit disk), cylinder side 2 pi r l. Lengths are the scene's units.
 
 UVs follow Mitsuba's parameterisations (``src/shapes/sphere.cpp``: u = phi / 2 pi, v = theta / pi;
 ``disk.cpp``: u = r, v = phi / 2 pi; ``cylinder.cpp``: u = phi / 2 pi, v = z), and the front is
-Mitsuba's: the local normal transformed by the inverse transpose of ``to_world``, negated by
-``flip_normals``. Source: the Mitsuba 3 shape plugins
+the side Mitsuba's normal points to: the local outward normal transformed by the inverse transpose
+of ``to_world`` (sphere: normalize(p - centre); disk: its local +z), for the cylinder the world
+cross product dp_du x dp_dv (which a mirroring ``to_world`` reverses), each negated by the shape's
+flip flag (``has_flipped_normals``). Mitsuba toggles that flag for a sphere or cylinder whose
+``to_world`` mirrors (it becomes a negative radius), so the ``flip_normals`` the plugin was given
+is :func:`flip_normals_parameter`. Source: the Mitsuba 3 shape plugins
 (https://mitsuba.readthedocs.io/en/stable/src/generated/plugins_shapes.html).
 """
 
@@ -18,6 +22,18 @@ import numpy as np
 
 #: Shape plugins that are tessellated here (every other supported shape is a mesh in Mitsuba).
 ANALYTIC_KINDS = ("sphere", "disk", "cylinder")
+
+#: Analytic plugins that turn a mirroring ``to_world`` (negative determinant) into a negative
+#: radius and toggle their flip flag for it (sphere.cpp and cylinder.cpp ``update``); the disk
+#: keeps the mirror in its ``to_world`` and its flip as a z reflection there.
+MIRROR_TOGGLES_FLIP = ("sphere", "cylinder")
+
+
+def flip_normals_parameter(kind: str, to_world: np.ndarray, has_flipped: bool) -> bool:
+    """The ``flip_normals`` an analytic plugin was given, from its ``has_flipped_normals()``
+    (toggled by Mitsuba for a mirroring sphere or cylinder): what an exported copy must say."""
+    mirrored = bool(np.linalg.det(np.asarray(to_world, dtype=np.float64)[:3, :3]) < 0.0)
+    return bool(has_flipped) != (kind in MIRROR_TOGGLES_FLIP and mirrored)
 
 
 def cross_area(tris: np.ndarray) -> np.ndarray:
@@ -154,7 +170,8 @@ def _analytic_area(kind: str, m: np.ndarray) -> float:
 
 
 def tessellate(kind: str, to_world: np.ndarray, flipped: bool, tolerance: float):
-    """World-space triangles (n,3,3), uvs (n,3,2) and a description of an analytic shape."""
+    """World-space triangles (n,3,3), uvs (n,3,2) and a description of an analytic shape;
+    ``flipped`` is the shape's ``has_flipped_normals()``."""
     tris, uvs, front, exponent, deviation_of = _tessellate_local(kind, tolerance)
     m, t = to_world[:3, :3], to_world[:3, 3]
 
@@ -172,8 +189,11 @@ def tessellate(kind: str, to_world: np.ndarray, flipped: bool, tolerance: float)
     local = tris + (k - 1.0) * radial
     out = world(local)
     # Front: Mitsuba transforms the local normal with the inverse transpose (so mirrors keep it
-    # outward); re-wind the triangles whose world winding disagrees, then honour flip_normals.
+    # outward), except the cylinder's dp_du x dp_dv, which a mirror reverses; re-wind the
+    # triangles whose world winding disagrees, then honour the flip flag.
     front_world = front @ np.linalg.inv(m)
+    if kind == "cylinder":
+        front_world *= np.sign(np.linalg.det(m))
     wrong = np.einsum("ij,ij->i", cross_area(out), front_world) < 0.0
     if flipped:
         wrong = ~wrong
