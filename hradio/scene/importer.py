@@ -372,10 +372,11 @@ class _Importer:
         geom, tris, uvs = kept
         normals = cross_area(tris)
         normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-        rho = self.reflectance(mapping, tris, uvs, normals)
+        surface = (geom["kind"], geom["to_world"]) if geom["kind"] in ANALYTIC_KINDS else None
+        rho = self.reflectance(mapping, tris, uvs, normals, surface)
         if is_area:
             parts.any_emitter = True
-        e, radiance = self.emission(emitter if is_area else None, tris, uvs, normals)
+        e, radiance = self.emission(emitter if is_area else None, tris, uvs, normals, surface)
         albedos = ((front.albedo, back.albedo if back is not front else front.albedo)
                    if back is not None else (front.albedo, None))
         parts.add(info, tris, uvs, rho, e, albedos, mapped, geom, radiance)
@@ -424,21 +425,21 @@ class _Importer:
         return geom, tris, uvs
 
     @staticmethod
-    def reflectance(mapping, tris, uvs, normals) -> np.ndarray:
+    def reflectance(mapping, tris, uvs, normals, surface) -> np.ndarray:
         """(n, 2, 3) reflectance of a shape's triangles per side (zero on a side that does not
-        reflect)."""
+        reflect); ``surface``: (kind, to_world) of an analytic shape, else None."""
         front, back = mapping.front, mapping.back
         rho = np.zeros((len(tris), 2, 3))
-        rho[:, FRONT] = area_average(front.albedo, tris, uvs, normals)
+        rho[:, FRONT] = area_average(front.albedo, tris, uvs, normals, surface)
         if back is not None:
             rho[:, BACK] = (rho[:, FRONT] if back is front
-                            else area_average(back.albedo, tris, uvs, normals))
+                            else area_average(back.albedo, tris, uvs, normals, surface))
         return rho
 
     @staticmethod
-    def emission(emitter, tris, uvs, normals):
+    def emission(emitter, tris, uvs, normals, surface):
         """(n, 2, 3) emitted radiosity of a shape's triangles and its area emitter's radiance
-        texture; zeros and None for ``emitter=None``."""
+        texture; zeros and None for ``emitter=None``; ``surface`` as for :meth:`reflectance`."""
         e = np.zeros((len(tris), 2, 3))
         radiance = None
         if emitter is not None:
@@ -447,5 +448,5 @@ class _Importer:
             radiance_albedo = (Albedo(value=constant_value(radiance))
                                if not radiance.is_spatially_varying()
                                else Albedo(value=None, texture=radiance))
-            e[:, FRONT] = np.pi * area_average(radiance_albedo, tris, uvs, normals)
+            e[:, FRONT] = np.pi * area_average(radiance_albedo, tris, uvs, normals, surface)
         return e, radiance

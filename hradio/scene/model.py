@@ -65,7 +65,9 @@ class Scene:
     vertices : (n_triangles, 3, 3) float64
         World-space corners; the winding normal (v1 - v0) x (v2 - v0) is the front.
     uvs : (n_triangles, 3, 2) float64
-        Texture coordinates of the corners (zeros where the mesh has none).
+        Texture coordinates of the corners (zeros where the mesh has none). Textures on a
+        tessellated analytic shape are looked up with Mitsuba's uv of the true surface at the
+        point instead (:meth:`reflectance_at`).
     shape_index : (n_triangles,) int32
         Index into :attr:`shapes`.
     reflectance : (n_triangles, 2, 3) float64
@@ -171,7 +173,8 @@ class Scene:
             (b1, b2): the point p = (1 - b1 - b2) v0 + b1 v1 + b2 v2 (uv interpolated alike).
 
         Constant shapes read :attr:`reflectance`; textured shapes evaluate their (mapped,
-        clamped) texture in one vectorized call per shape and side.
+        clamped) texture in one vectorized call per shape and side, at the interpolated uv (on
+        an analytic shape: Mitsuba's uv of the true surface at the point).
         """
         tri = np.asarray(triangle_index, dtype=np.int64).reshape(-1)
         side = np.asarray(side, dtype=np.int64).reshape(-1)
@@ -201,9 +204,17 @@ class Scene:
             sel = order[a:b]
             albedo = self._albedos[g // 2][g % 2]
             t = tri[sel]
-            uv, p = interpolate(self.uvs[t], self.vertices[t], bary[sel])
+            uv, p = interpolate(self.uvs[t], self.vertices[t], bary[sel], self._surface(g // 2))
             out[sel] = albedo.eval(uv, p, n_touched[t])
         return out
+
+    def _surface(self, shape: int):
+        """(kind, to_world) of an analytic shape, whose textures are looked up with Mitsuba's
+        own uv (:func:`~hradio.scene.textures.interpolate`); None for a mesh."""
+        geometry = self._geometry[shape] if shape < len(self._geometry) else None
+        if geometry is None or geometry["kind"] not in ANALYTIC_KINDS:
+            return None
+        return geometry["kind"], geometry["to_world"]
 
     # ---------------------------------------------------------------- export
     def to_mitsuba_dict(self) -> dict:

@@ -41,6 +41,28 @@ def cross_area(tris: np.ndarray) -> np.ndarray:
     return np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
 
 
+def surface_uv(kind: str, to_world: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(m, 2) Mitsuba's uv of an analytic surface at world points (m, 3) on or near it.
+
+    With local = to_world^-1 p and phi = atan2(local y, local x) in [0, 2 pi): sphere
+    (phi / 2 pi, theta / pi) of the point's direction from the centre, disk (r, phi / 2 pi),
+    cylinder (phi / 2 pi, local z), as ``compute_surface_interaction`` of sphere.cpp, disk.cpp and
+    cylinder.cpp. On the tessellation this is the uv of the point projected onto the true surface
+    along the radius; interpolating the corners' uvs across a flat triangle is off by up to half
+    a segment in phi near a disk's centre or a sphere's pole, whose corner has no phi.
+    """
+    m, t = to_world[:3, :3], to_world[:3, 3]
+    local = (np.asarray(points, dtype=np.float64) - t) @ np.linalg.inv(m).T
+    phi = np.arctan2(local[:, 1], local[:, 0])
+    u_phi = np.where(phi < 0.0, phi + 2.0 * np.pi, phi) / (2.0 * np.pi)
+    if kind == "sphere":
+        r = np.maximum(np.linalg.norm(local, axis=1), 1e-300)
+        return np.stack([u_phi, np.arccos(np.clip(local[:, 2] / r, -1.0, 1.0)) / np.pi], axis=1)
+    if kind == "disk":
+        return np.stack([np.hypot(local[:, 0], local[:, 1]), u_phi], axis=1)
+    return np.stack([u_phi, local[:, 2]], axis=1)
+
+
 def _sphere_grid(n_theta: int):
     """Local unit-sphere UV tessellation: (triangles (n,3,3), uvs (n,3,2))."""
     n_phi = 2 * n_theta

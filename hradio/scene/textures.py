@@ -4,7 +4,9 @@ A Mitsuba texture is evaluated at many surface points in one vectorized call
 (:func:`eval_texture`); a point is given by its uv (the texture's parameterisation, in which a
 ``bitmap`` covers [0, 1]^2 through its ``to_uv`` transform), its position (scene units) and its
 unit normal. The values are the texture's own: a dimensionless reflectance, or a radiance
-[W/(m^2 sr)] for an emitter's texture.
+[W/(m^2 sr)] for an emitter's texture. A point of a triangle gets the uv interpolated from the
+triangle's corners, or on a tessellated analytic shape Mitsuba's own uv of the true surface there
+(:func:`interpolate`).
 
 :func:`area_average` averages a texture over each triangle with a stratified, equal-weight rule:
 the centroids of the TEXTURE_SUBDIVISION^2 congruent sub-triangles (exact for textures linear in
@@ -19,6 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .tessellation import surface_uv
+
 #: Subdivision of a triangle for averaging a texture: 4 x 4 -> 16 congruent sub-triangles, each
 #: sampled at its centroid (a stratified, equal-weight rule, exact for textures linear in uv).
 TEXTURE_SUBDIVISION = 4
@@ -28,11 +32,17 @@ TEXTURE_SUBDIVISION = 4
 PROCEDURAL_BAKE_RESOLUTION = 512
 
 
-def interpolate(uvs, vertices, bary):
-    """uv (m, 2) and p (m, 3) at barycentric (m, 2) points of triangles uvs (m,3,2), v (m,3,3)."""
+def interpolate(uvs, vertices, bary, surface=None):
+    """uv (m, 2) and p (m, 3) at barycentric (m, 2) points of triangles uvs (m,3,2), v (m,3,3).
+
+    With ``surface`` = (kind, to_world) of an analytic shape the uv is Mitsuba's own at p
+    (:func:`~hradio.scene.tessellation.surface_uv`), not the corners' interpolated.
+    """
     w0 = 1.0 - bary[:, 0] - bary[:, 1]
-    uv = w0[:, None] * uvs[:, 0] + bary[:, 0:1] * uvs[:, 1] + bary[:, 1:2] * uvs[:, 2]
     p = w0[:, None] * vertices[:, 0] + bary[:, 0:1] * vertices[:, 1] + bary[:, 1:2] * vertices[:, 2]
+    if surface is not None:
+        return surface_uv(surface[0], surface[1], p), p
+    uv = w0[:, None] * uvs[:, 0] + bary[:, 0:1] * uvs[:, 1] + bary[:, 1:2] * uvs[:, 2]
     return uv, p
 
 
@@ -133,10 +143,10 @@ def _subtriangle_centroids(k: int) -> np.ndarray:
 _SUBTRIANGLE_CENTROIDS = _subtriangle_centroids(TEXTURE_SUBDIVISION)
 
 
-def area_average(albedo, tris, uvs, normals) -> np.ndarray:
+def area_average(albedo, tris, uvs, normals, surface=None) -> np.ndarray:
     """(n, 3) area average of an albedo (:class:`~hradio.scene.materials.Albedo`) over each
     triangle: constant, or the 16-point stratified rule (centroids of the 4 x 4 congruent
-    sub-triangles) evaluated in one call per shape."""
+    sub-triangles) evaluated in one call per shape; ``surface`` as for :func:`interpolate`."""
     n = len(tris)
     if albedo.texture is None:
         return np.broadcast_to(albedo.value, (n, 3)).copy()
@@ -144,7 +154,7 @@ def area_average(albedo, tris, uvs, normals) -> np.ndarray:
     s = len(bary)
     b = np.tile(bary, (n, 1))
     rep = np.repeat(np.arange(n), s)
-    uv, p = interpolate(uvs[rep], tris[rep], b)
+    uv, p = interpolate(uvs[rep], tris[rep], b, surface)
     values = albedo.eval(uv, p, normals[rep])
     return values.reshape(n, s, 3).mean(axis=1)
 
