@@ -26,6 +26,7 @@ import dataclasses
 import numpy as np
 
 from .scene import BACK, FRONT, Scene
+from .scene.textures import AVERAGE_POINTS
 
 
 @dataclasses.dataclass(eq=False)
@@ -128,17 +129,6 @@ def barycentric_to_world(vertices: np.ndarray, bary: np.ndarray) -> np.ndarray:
     return (1.0 - b1 - b2) * v0 + b1 * v1 + b2 * v2
 
 
-#: Stratified barycentric points (a 4x4 grid folded into the triangle) used to average a
-#: textured reflectance over an element.
-def _texture_points(k: int = 4) -> np.ndarray:
-    g = (np.arange(k) + 0.5) / k
-    u, v = np.meshgrid(g, g, indexing="ij")
-    u, v = u.ravel(), v.ravel()
-    fold = u + v > 1
-    u[fold], v[fold] = 1 - u[fold], 1 - v[fold]
-    return np.stack([u, v], axis=1)
-
-
 def level_for_max_edge(scene: Scene, triangle: np.ndarray, max_edge: float | None) -> np.ndarray:
     """Smallest L with longest_edge / 2^L <= max_edge, per triangle (0 when max_edge is None)."""
     if max_edge is None:
@@ -176,7 +166,8 @@ def make_elements(
     scene: Scene, patches: Patches, patch: np.ndarray, level: np.ndarray, cell: np.ndarray
 ) -> Elements:
     """Elements for given (patch, level, cell) triples, with geometry, reflectance (textures
-    averaged over the element) and emission."""
+    averaged over the element by the rule of :func:`hradio.scene.textures.area_average`: the
+    centroids of its 16 congruent sub-triangles) and emission."""
     triangle = patches.triangle[patch]
     side = patches.side[patch]
     m = np.left_shift(np.int64(1), level)
@@ -194,7 +185,7 @@ def make_elements(
     textured = _textured_triangles(scene, triangle)
     if textured.any():
         idx = np.nonzero(textured)[0]
-        pts = _texture_points()
+        pts = AVERAGE_POINTS  # the rule of the per-triangle averages, in element coordinates
         # points inside each element, expressed in the triangle's barycentric coordinates
         sub = bary[idx]  # (k, 3, 2)
         local = pts[None, :, :]  # (1, q, 2)

@@ -1,4 +1,4 @@
-"""hradio's texture lookup against Mitsuba's: albedo images.
+"""hradio's texture lookup against Mitsuba's: albedo images and element reflectance averages.
 
 **Images.** ``solution.render(sensor, mode="albedo")`` shows the diffuse reflectance rho(x) at
 each camera hit, looked up per hit in the scene's own textures (:meth:`Scene.reflectance_at`).
@@ -28,6 +28,13 @@ patch there), while Mitsuba's albedo AOV shows the front's reflectance (diffuse.
 one-sided case is compared with the AOV of the same scene whose BSDF is wrapped in a
 ``twosided`` with a black back (the original where the front is seen, 0 where the back is),
 relative to the original's sum (so a back view measures sum |a| against the albedo Mitsuba shows).
+
+**Elements.** A solve keeps one reflectance per element, the area average of rho over it,
+computed with the 16-point rule of :func:`hradio.scene.textures.area_average` (the centroids of
+the TEXTURE_SUBDIVISION^2 = 16 congruent sub-triangles). The reference average is taken from many
+random points in each of those sub-triangles; the rule is exact for a texture linear over the
+element, and otherwise off by at most the mean over the sub-triangles of rho's oscillation in
+each (its centroid value against its mean).
 """
 
 from __future__ import annotations
@@ -41,7 +48,9 @@ import pytest
 
 import hradio
 from hradio import backend
+from hradio.mesh import cell_corners, cells
 from hradio.render import PASS_SPP
+from hradio.scene import TEXTURE_SUBDIVISION
 
 backend.ensure_variant()
 import mitsuba as mi  # noqa: E402
@@ -354,3 +363,75 @@ def test_analytic_difference_is_the_tessellation(files):
                                tessellation_tolerance=tol)[0] for tol in (1e-2, 1e-3, 1e-4)]
     assert diffs[0] > 5 * diffs[1] > 25 * diffs[2], diffs
     assert diffs[2] <= 2.5e-4, diffs
+
+
+# ------------------------------------------------------------------ element reflectance
+def at(corners, weights):
+    """Points (1 - w1 - w2) c0 + w1 c1 + w2 c2 of triangles ``corners`` (..., 3, 2)."""
+    w1, w2 = weights[..., :1], weights[..., 1:]
+    return (1 - w1 - w2) * corners[..., 0, :] + w1 * corners[..., 1, :] + w2 * corners[..., 2, :]
+
+
+def element_average_errors(solution, rng, n_elements=150, per_subtriangle=64):
+    """For up to ``n_elements`` textured elements (drawn at random): the error of hradio's
+    element reflectance against the mean of rho over ``per_subtriangle`` uniform random points in
+    each of the averaging rule's 16 sub-triangles, that mean's standard error (stratified), and
+    the rule's error bound, the mean over the sub-triangles of rho's sampled oscillation there
+    (max - min over the points and the sub-triangle's centroid)."""
+    scene, el = solution.scene, solution.elements
+    textured = np.nonzero(scene.textured_shapes[scene.shape_index[el.triangle]])[0]
+    pick = np.sort(rng.choice(textured, size=min(n_elements, len(textured)), replace=False))
+    k = TEXTURE_SUBDIVISION
+    sub = cell_corners(*cells(int(np.log2(k))).T, k)  # (16, 3, 2) sub-triangles, element-local
+    r = rng.random((len(pick), k * k, per_subtriangle, 2))
+    r = np.where(r.sum(-1, keepdims=True) > 1.0, 1.0 - r, r)  # uniform in the unit triangle
+    points = np.concatenate([r, np.full(r.shape[:2] + (1, 2), 1.0 / 3.0)], axis=2)  # + centroid
+    local = at(sub[None, :, None], points)  # in the element's barycentrics
+    bary = at(el.bary[pick][:, None, None], local)  # in the triangle's (the element's corners)
+    n = k * k * points.shape[2]
+    rho = scene.reflectance_at(np.repeat(el.triangle[pick], n), np.repeat(el.side[pick], n),
+                               bary.reshape(-1, 2)).reshape(len(pick), k * k, -1, 3)
+    samples = rho[:, :, :-1]
+    reference = samples.mean(axis=(1, 2))
+    standard_error = np.sqrt((samples.var(axis=2, ddof=1) / per_subtriangle).sum(axis=1)) / (k * k)
+    bound = (rho.max(axis=2) - rho.min(axis=2)).mean(axis=1)
+    return solution.element_reflectance[pick] - reference, standard_error, bound, el.level[pick]
+
+
+def refined_solution(shape):
+    """A hierarchical solve of ``shape`` lit by a light 1.2 in front of it (eps 1e-4: elements
+    of levels 0 to 3, to 6 on the cube)."""
+    d = scene_dict(shape, DISTANCE)
+    d["light"]["to_world"] = facing_origin([0.2, 0.1, 1.2], 0.3)
+    return hradio.solve(load(d), eps=1e-4, final_gather=False)
+
+
+@pytest.mark.parametrize("case, kind", [("obj", "nearest"), ("ply", "bilinear"), ("cube", "nearest"),
+                                        ("disk", "bilinear"), ("cylinder", "nearest")])
+def test_element_reflectance_is_the_area_average(files, case, kind):
+    """Every element's reflectance is the area average of rho over it, within the 16-point
+    rule's bound (module docstring) plus 5 standard errors of the reference and 1e-6 (float32
+    texture values), on elements at several levels of a hierarchical solve. Measured: largest
+    |error| 0.086 (obj), 0.082 (ply), 0.068 (cube), 0.20 (disk), 0.12 (cylinder), on elements
+    spanning many texels or checker cells, at most 0.31 of that allowance."""
+    solution = refined_solution(dict(shape_of(files, case), bsdf=material(files, kind)))
+    error, standard_error, bound, level = element_average_errors(solution, np.random.default_rng(7))
+    assert len(np.unique(level)) >= 2, "elements of several levels"
+    assert np.all(np.abs(error) <= bound + 5 * standard_error + 1e-6), np.abs(error).max()
+
+
+def test_element_reflectance_is_exact_for_a_linear_texture(files):
+    """A bilinear 8 x 8 bitmap linear in its texel centres, mapped by to_uv into the hull of
+    those centres, is linear in uv over the whole quad and so over every element (both sides:
+    level 3 in front, facing the light, level 0 behind): the 16-point rule is exact there, so
+    the element reflectance must equal the random-point average within 5 standard errors of
+    that average and 1e-6 (float32 texture values). Measured: largest |error| 1.1e-3 (a level-0
+    element, standard error 1.1e-3), at most 0.65 of the allowance; a rule off the centroids
+    fails here (the earlier folded 4 x 4 grid, centred at (0.34375, 0.34375): 2.9 of it)."""
+    inside = mi.ScalarTransform3f().translate([0.125, 0.125]).scale(0.75)
+    ramp = bitmap(files, "ramp.exr", "bilinear", inside)
+    twosided = {"type": "twosided", "bsdf": {"type": "diffuse", "reflectance": ramp}}
+    solution = refined_solution(dict(shape_of(files, "obj"), bsdf=twosided))
+    error, standard_error, _, level = element_average_errors(solution, np.random.default_rng(8))
+    assert len(np.unique(level)) >= 2, "elements of several levels"
+    assert np.all(np.abs(error) <= 5 * standard_error + 1e-6), np.abs(error).max()

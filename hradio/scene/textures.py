@@ -140,7 +140,11 @@ def _subtriangle_centroids(k: int) -> np.ndarray:
                            np.stack([i[down] + 2 / 3, j[down] + 2 / 3], 1)]) / k
 
 
-_SUBTRIANGLE_CENTROIDS = _subtriangle_centroids(TEXTURE_SUBDIVISION)
+#: (TEXTURE_SUBDIVISION^2, 2) barycentric points of the averaging rule: the centroids of the
+#: congruent sub-triangles, all inside the triangle (none on an edge, where a texture seam or
+#: texel edge would be sampled). Averages over triangles (:func:`area_average`) and over
+#: elements (:func:`hradio.mesh.make_elements`) both use it.
+AVERAGE_POINTS = _subtriangle_centroids(TEXTURE_SUBDIVISION)
 
 
 def area_average(albedo, tris, uvs, normals, surface=None) -> np.ndarray:
@@ -150,7 +154,7 @@ def area_average(albedo, tris, uvs, normals, surface=None) -> np.ndarray:
     n = len(tris)
     if albedo.texture is None:
         return np.broadcast_to(albedo.value, (n, 3)).copy()
-    bary = _SUBTRIANGLE_CENTROIDS
+    bary = AVERAGE_POINTS
     s = len(bary)
     b = np.tile(bary, (n, 1))
     rep = np.repeat(np.arange(n), s)
