@@ -29,7 +29,7 @@ from .materials import NON_DIFFUSE_POLICIES, Albedo, map_bsdf, mapped_bsdf
 from .meshes import mesh_geometry
 from .model import BACK, FRONT, Scene, ShapeInfo
 from .plugins import BSDF_TYPES, EMITTER_TYPES, SHAPE_KINDS, child_objects, plugin_name
-from .tessellation import ANALYTIC_KINDS, cross_area, tessellate
+from .tessellation import ANALYTIC_KINDS, cross_area, flip_normals_parameter, tessellate
 from .textures import area_average, constant_value
 
 #: A triangle whose area is below this fraction of scale^2 (scale = scene bounding box diagonal)
@@ -323,10 +323,11 @@ class _Importer:
             return None
         if kind in ANALYTIC_KINDS:
             to_world = np.array(_to_world(shape), dtype=np.float64)
-            tris, uvs, text = tessellate(kind, to_world, shape.has_flipped_normals(),
-                                         self.tolerance)
+            flipped = shape.has_flipped_normals()
+            tris, uvs, text = tessellate(kind, to_world, flipped, self.tolerance)
             return ({"kind": kind, "to_world": to_world,
-                     "flip_normals": shape.has_flipped_normals()}, tris, uvs, text)
+                     "flip_normals": flip_normals_parameter(kind, to_world, flipped)},
+                    tris, uvs, text)
         g = mesh_geometry(shape)
         tris = g["vertices"][g["faces"]]
         uvs = (g["texcoords"][g["faces"]] if g["texcoords"] is not None
@@ -371,10 +372,11 @@ class _Importer:
         geom, tris, uvs = kept
         normals = cross_area(tris)
         normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-        rho = self.reflectance(mapping, tris, uvs, normals)
+        surface = (geom["kind"], geom["to_world"]) if geom["kind"] in ANALYTIC_KINDS else None
+        rho = self.reflectance(mapping, tris, uvs, normals, surface)
         if is_area:
             parts.any_emitter = True
-        e, radiance = self.emission(emitter if is_area else None, tris, uvs, normals)
+        e, radiance = self.emission(emitter if is_area else None, tris, uvs, normals, surface)
         albedos = ((front.albedo, back.albedo if back is not front else front.albedo)
                    if back is not None else (front.albedo, None))
         parts.add(info, tris, uvs, rho, e, albedos, mapped, geom, radiance)
@@ -423,21 +425,21 @@ class _Importer:
         return geom, tris, uvs
 
     @staticmethod
-    def reflectance(mapping, tris, uvs, normals) -> np.ndarray:
+    def reflectance(mapping, tris, uvs, normals, surface) -> np.ndarray:
         """(n, 2, 3) reflectance of a shape's triangles per side (zero on a side that does not
-        reflect)."""
+        reflect); ``surface``: (kind, to_world) of an analytic shape, else None."""
         front, back = mapping.front, mapping.back
         rho = np.zeros((len(tris), 2, 3))
-        rho[:, FRONT] = area_average(front.albedo, tris, uvs, normals)
+        rho[:, FRONT] = area_average(front.albedo, tris, uvs, normals, surface)
         if back is not None:
             rho[:, BACK] = (rho[:, FRONT] if back is front
-                            else area_average(back.albedo, tris, uvs, normals))
+                            else area_average(back.albedo, tris, uvs, normals, surface))
         return rho
 
     @staticmethod
-    def emission(emitter, tris, uvs, normals):
+    def emission(emitter, tris, uvs, normals, surface):
         """(n, 2, 3) emitted radiosity of a shape's triangles and its area emitter's radiance
-        texture; zeros and None for ``emitter=None``."""
+        texture; zeros and None for ``emitter=None``; ``surface`` as for :meth:`reflectance`."""
         e = np.zeros((len(tris), 2, 3))
         radiance = None
         if emitter is not None:
@@ -446,5 +448,5 @@ class _Importer:
             radiance_albedo = (Albedo(value=constant_value(radiance))
                                if not radiance.is_spatially_varying()
                                else Albedo(value=None, texture=radiance))
-            e[:, FRONT] = np.pi * area_average(radiance_albedo, tris, uvs, normals)
+            e[:, FRONT] = np.pi * area_average(radiance_albedo, tris, uvs, normals, surface)
         return e, radiance
