@@ -139,16 +139,41 @@ def _texture_points(k: int = 4) -> np.ndarray:
     return np.stack([u, v], axis=1)
 
 
+#: Deepest uniform subdivision :func:`level_for_max_edge` gives: 4^30 ~ 1e18 elements per
+#: triangle, far beyond any memory, but still exact in the int64 cell arithmetic (m = 2^L).
+MAX_UNIFORM_LEVEL = 30
+
+
+def longest_edges(vertices: np.ndarray) -> np.ndarray:
+    """(n,) longest edge of each triangle (n, 3, 3) [scene units]."""
+    return np.linalg.norm(vertices - np.roll(vertices, -1, axis=1), axis=2).max(axis=1)
+
+
+def _levels(edges: np.ndarray, max_edge: float) -> np.ndarray:
+    """Smallest L with edge / 2^L <= max_edge, as float64 (inf where max_edge is tiny)."""
+    with np.errstate(over="ignore", divide="ignore"):
+        return np.ceil(np.log2(np.maximum(edges / max_edge, 1.0)) - 1e-12)
+
+
+def element_count(edges: np.ndarray, max_edge: float) -> float:
+    """Elements of the uniform 4^L meshing at ``max_edge`` of triangles with these longest
+    ``edges``: sum 4^L, in float64, so that it is inf rather than wrapped round (an int64
+    ``1 << 2L`` is 0 at L = 32) however small ``max_edge`` is."""
+    return float(np.sum(np.exp2(2.0 * _levels(np.asarray(edges, dtype=np.float64), max_edge))))
+
+
 def level_for_max_edge(scene: Scene, triangle: np.ndarray, max_edge: float | None) -> np.ndarray:
     """Smallest L with longest_edge / 2^L <= max_edge, per triangle (0 when max_edge is None)."""
     if max_edge is None:
         return np.zeros(len(triangle), dtype=np.int64)
     if not np.isfinite(max_edge) or max_edge <= 0:
         raise ValueError(f"max_edge must be a positive length, got {max_edge!r}")
-    v = scene.vertices[triangle]
-    edges = np.linalg.norm(v - np.roll(v, -1, axis=1), axis=2).max(axis=1)
-    ratio = np.maximum(edges / max_edge, 1.0)
-    return np.ceil(np.log2(ratio) - 1e-12).astype(np.int64)
+    levels = _levels(longest_edges(scene.vertices[triangle]), max_edge)
+    if levels.size and levels.max() > MAX_UNIFORM_LEVEL:
+        raise ValueError(f"max_edge {max_edge:g} would split a triangle {levels.max():g} times "
+                         f"(at most {MAX_UNIFORM_LEVEL}, 4^{MAX_UNIFORM_LEVEL} elements); use a "
+                         "larger max_edge")
+    return levels.astype(np.int64)
 
 
 @dataclasses.dataclass(eq=False)
@@ -235,20 +260,14 @@ def max_edge_for_budget(scene: Scene, n_elements: int) -> float:
     """The largest ``max_edge`` whose uniform 4^L meshing of ``scene`` gives at most
     ``n_elements`` elements (bisection on a log scale; at least one element per patch)."""
     patches = patches_of(scene)
-    v = scene.vertices[patches.triangle]
-    edges = np.linalg.norm(v - np.roll(v, -1, axis=1), axis=2).max(axis=1)
-
-    def count(max_edge):
-        L = np.ceil(np.log2(np.maximum(edges / max_edge, 1.0)) - 1e-12)
-        return float(np.sum(4.0**L))
-
+    edges = longest_edges(scene.vertices[patches.triangle])
     hi = float(edges.max()) if edges.size else 1.0
-    if count(hi) >= n_elements:
+    if element_count(edges, hi) >= n_elements:
         return hi
     lo = hi / 2.0**20
     for _ in range(60):  # bisection steps
         mid = np.sqrt(lo * hi)
-        if count(mid) > n_elements:
+        if element_count(edges, mid) > n_elements:
             lo = mid
         else:
             hi = mid

@@ -8,14 +8,17 @@ lists what would have worked, worded the same for every registry; :func:`check_c
 
 from __future__ import annotations
 
+from .errors import OptionError
+
 
 def check_choice(name, choices, what: str) -> str:
     """Return ``name`` if it is a string and a key of ``choices``.
 
-    Otherwise raise ``ValueError("unknown <what> <name!r>; choose one of: <keys>")``, the keys
-    sorted and quoted. ``what`` names the kind of thing chosen, e.g. ``"form factor method"``.
+    Otherwise raise :class:`~hradio.errors.OptionError` (a ValueError)
+    ``"unknown <what> <name!r>; choose one of: <keys>"``, the keys sorted and quoted.
+    ``what`` names the kind of thing chosen, e.g. ``"form factor method"``.
     """
     if not isinstance(name, str) or name not in choices:
         valid = ", ".join(repr(c) for c in sorted(choices))
-        raise ValueError(f"unknown {what} {name!r}; choose one of: {valid}")
+        raise OptionError(f"unknown {what} {name!r}; choose one of: {valid}")
     return name

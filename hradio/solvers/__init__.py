@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+import os
 
 from ..registry import check_choice
 from .dense import solve_dense
@@ -46,6 +47,18 @@ def solve(scene, method: str | None = None, **options):
     Returns
     -------
     hradio.Solution
+
+    Raises
+    ------
+    TypeError
+        ``scene`` is not a :class:`hradio.Scene` (a path must go through
+        :func:`hradio.load_scene` first).
     """
+    from ..scene import Scene
+
+    if not isinstance(scene, Scene):
+        hint = (f"; load it first: hradio.solve(hradio.load_scene({str(scene)!r}))"
+                if isinstance(scene, (str, os.PathLike)) else "")
+        raise TypeError(f"solve(scene): expected a hradio.Scene, got {type(scene).__name__}{hint}")
     method = check_choice(method or DEFAULT_METHOD, SOLVE_METHODS, "method")
     return SOLVE_METHODS[method](scene, **options)

@@ -22,8 +22,10 @@ import time
 
 import numpy as np
 
+from .. import checks
 from ..errors import MemoryBudgetError
 from ..hierarchy import uniform_elements
+from ..mesh import element_count, longest_edges, patches_of
 from ..scene import Scene
 from ..segments import segment_arange
 from .state import SolverState, check_stopping, relative_change
@@ -33,6 +35,9 @@ from .status import status_message
 PAIR_BATCH = 1 << 21
 #: Fraction of the available memory the F matrix may take by default.
 MEMORY_FRACTION = 0.7
+#: Bytes per element besides its row of F: the element arrays (corners, barycentrics, normals,
+#: reflectance, emission, cells: about 300 bytes), its tree nodes and the sweeps' vectors.
+BYTES_PER_DENSE_ELEMENT = 512
 
 
 def available_memory() -> int:
@@ -166,6 +171,38 @@ def jacobi(F, E, rho, *, rtol, max_iterations, callback=None, progress=False):
     return B, it, residuals, status
 
 
+def check_dense_options(*, max_edge, rtol, max_iterations, n_rays, seed, memory_limit) -> None:
+    """Every option of :func:`solve_dense` checked (:mod:`hradio.checks`) before the mesh is
+    built: a wrong type raises TypeError, a value out of range
+    :class:`~hradio.errors.OptionError`."""
+    from .options import MAX_RAYS, MAX_SEED
+
+    checks.real("max_edge", max_edge, low=0.0, optional=True, hint=" (scene units)")
+    check_stopping(rtol, max_iterations)
+    checks.integer("n_rays", n_rays, low=1, high=MAX_RAYS, hint=" (shadow rays per element pair)")
+    checks.integer("seed", seed, low=0, high=MAX_SEED)
+    checks.real("memory_limit", memory_limit, low=0.0, optional=True, hint=" (bytes)")
+
+
+def dense_memory(scene: Scene, max_edge: float | None, memory_limit=None) -> tuple[int, int]:
+    """(elements, bytes) of the dense solve of ``scene`` at ``max_edge``, counted in float64
+    from the patches' longest edges before anything is built (the mesh itself is the count's
+    4^L cells per patch); raises :class:`MemoryBudgetError` above ``memory_limit`` (default
+    MEMORY_FRACTION of the available memory): the n x n float32 F matrix and
+    BYTES_PER_DENSE_ELEMENT per element."""
+    edges = longest_edges(scene.vertices[patches_of(scene).triangle])
+    n = element_count(edges, max_edge) if max_edge is not None else float(len(edges))
+    need = 4.0 * n * n + BYTES_PER_DENSE_ELEMENT * n
+    limit = int(memory_limit) if memory_limit is not None else int(MEMORY_FRACTION * available_memory())
+    if need > limit:
+        raise MemoryBudgetError(
+            f"the dense solver would need {need / 2**30:.3g} GiB for the {n:.4g} x {n:.4g} form factor "
+            f"matrix ({n:.4g} elements), more than the {limit / 2**30:.2f} GiB allowed; use a larger "
+            "max_edge, or method='hierarchical'"
+        )
+    return int(n), int(need)
+
+
 def solve_dense(
     scene: Scene,
     *,
@@ -205,18 +242,12 @@ def solve_dense(
     from ..solution import Solution
     from ..visibility import Visibility
 
-    check_stopping(rtol, max_iterations)
+    check_dense_options(max_edge=max_edge, rtol=rtol, max_iterations=max_iterations, n_rays=n_rays,
+                        seed=seed, memory_limit=memory_limit)
     t0 = time.perf_counter()
+    dense_memory(scene, max_edge, memory_limit)  # refuses before the mesh is built
     patches, tree, leaves, elements = uniform_elements(scene, max_edge=max_edge)
     n = elements.n_elements
-    need = n * n * 4
-    limit = int(memory_limit) if memory_limit is not None else int(MEMORY_FRACTION * available_memory())
-    if need > limit:
-        raise MemoryBudgetError(
-            f"the dense solver would need {need / 2**30:.2f} GiB for the {n} x {n} form factor matrix "
-            f"({n} elements), more than the {limit / 2**30:.2f} GiB allowed; use a larger max_edge, "
-            "or method='hierarchical'"
-        )
     t1 = time.perf_counter()
     visibility = Visibility(scene, seed=seed)
     F, counts, seconds = form_factor_matrix(elements, visibility, n_rays=int(n_rays), scale=scene.scale,
@@ -238,7 +269,7 @@ def solve_dense(
         "n_rays": visibility.rays_traced,
         "iterations": iterations,
         "residuals": residuals,
-        "matrix_bytes": need,
+        "matrix_bytes": 4 * n * n,
         "seconds": {"mesh": t1 - t0, **seconds, "assemble": t2 - t1, "solve": t3 - t2, "total": t3 - t0},
     }
     return Solution(scene=scene, patches=patches, tree=tree, leaves=leaves, elements=elements, radiosity=B,

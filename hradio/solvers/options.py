@@ -13,7 +13,8 @@ import dataclasses
 
 import numpy as np
 
-from ..mesh import patches_of
+from ..errors import MemoryBudgetError, OptionError
+from ..mesh import element_count, longest_edges, patches_of
 from ..scene import Scene
 
 #: Default minimum element area, as a fraction of the total area of all patches.
@@ -44,6 +45,11 @@ BYTES_PER_BASE_LEAF = 2e3
 DEFAULT_MEMORY_LIMIT = 4 << 30
 #: Values of ``acceleration``.
 ACCELERATIONS = ("anderson", None)
+#: Largest ``n_rays``: the visibility sampler draws n_rays points per pair in one array, and
+#: 4096 rays per link is already far past the point where shadows stop changing.
+MAX_RAYS = 4096
+#: Largest ``seed``: seeds feed drjit's 32-bit sample streams.
+MAX_SEED = 2**32 - 1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -148,13 +154,29 @@ class HierarchicalOptions:
     memory_limit: int | None = None
 
     def __post_init__(self):
+        """Every field checked before anything is computed (:mod:`hradio.checks`): a wrong type
+        raises TypeError, a value out of range :class:`~hradio.errors.OptionError`."""
+        from .. import checks
+        from ..refine import REFINE_ORACLES
+        from ..registry import check_choice
         from .state import check_stopping
 
-        if not self.eps > 0:
-            raise ValueError(f"eps must be > 0, got {self.eps!r}")
+        checks.real("eps", self.eps, low=0.0, hint=" (a fraction of the emitted power; default "
+                    f"{DEFAULT_EPS:g})")
+        checks.real("min_area", self.min_area, low=0.0, optional=True, hint=" (scene units^2)")
+        checks.real("max_edge", self.max_edge, low=0.0, optional=True, hint=" (scene units)")
+        checks.integer("max_refinements", self.max_refinements, low=1)
+        checks.integer("n_rays", self.n_rays, low=1, high=MAX_RAYS, hint=" (shadow rays per link)")
+        checks.integer("seed", self.seed, low=0, high=MAX_SEED)
+        check_choice(self.oracle, REFINE_ORACLES, "refinement oracle")
+        for name in ("clustering", "exposure", "final_gather", "closure"):
+            checks.boolean(name, getattr(self, name), optional=name == "clustering")
         check_stopping(self.rtol, self.max_iterations)
         if self.acceleration not in ACCELERATIONS:
-            raise ValueError(f"acceleration must be \"anderson\" or None, got {self.acceleration!r}")
+            raise OptionError(f"acceleration must be \"anderson\" or None, got {self.acceleration!r}")
+        checks.integer("max_final_pairs", self.max_final_pairs, low=0, optional=True)
+        checks.integer("link_budget", self.link_budget, low=1, optional=True)
+        checks.real("memory_limit", self.memory_limit, low=0.0, optional=True, hint=" (bytes)")
 
     def memory(self) -> int:
         """The memory limit in bytes: ``memory_limit``, or half the available memory, at most
@@ -181,19 +203,18 @@ class HierarchicalOptions:
         base mesh the memory limit cannot hold."""
         if self.max_edge is None:
             return None
-        from ..errors import MemoryBudgetError
         from ..mesh import level_for_max_edge
 
-        levels = level_for_max_edge(scene, patches.triangle, self.max_edge)
-        n_base = int(np.sum(np.left_shift(np.int64(1), 2 * levels)))
+        # Counted in float64 before any level is used: an int64 4^L wraps round to 0 at L = 32.
+        n_base = element_count(longest_edges(scene.vertices[patches.triangle]), self.max_edge)
         limit = self.memory()
         if n_base * BYTES_PER_BASE_LEAF > limit:
             raise MemoryBudgetError(
-                f"max_edge {self.max_edge:g} makes a base mesh of {n_base} elements, about "
-                f"{n_base * BYTES_PER_BASE_LEAF / 2**30:.2f} GiB of element arrays, more than the "
+                f"max_edge {self.max_edge:g} makes a base mesh of {n_base:.4g} elements, about "
+                f"{n_base * BYTES_PER_BASE_LEAF / 2**30:.3g} GiB of element arrays, more than the "
                 f"{limit / 2**30:.2f} GiB allowed (memory_limit); use a larger max_edge, or none (the "
                 "refinement then makes the leaves it needs)")
-        return levels
+        return level_for_max_edge(scene, patches.triangle, self.max_edge)
 
     def as_dict(self) -> dict:
         """The options as a plain dict (what :attr:`hradio.Solution.options` records)."""
@@ -206,6 +227,9 @@ def estimate(scene: Scene, *, eps: float = DEFAULT_EPS, clustering: bool | None 
     A model fitted to measured runs, not a bound: links ~ LINKS_PER_PATCH_AT_1E3 * patches *
     (eps / 1e-3)^-LINKS_EPS_EXPONENT with clustering; without it the k (k - 1) initial links
     come first."""
+    from .. import checks
+
+    checks.real("eps", eps, low=0.0)
     k = int(patches_of(scene).n_patches)
     if clustering is None:
         clustering = k > CLUSTER_MIN_PATCHES

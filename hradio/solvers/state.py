@@ -31,8 +31,9 @@ def relative_change(new: np.ndarray, old: np.ndarray) -> float:
 
 
 def check_stopping(rtol, max_iterations) -> None:
-    """Validate the stopping options every solver takes."""
-    if int(max_iterations) < 1:
-        raise ValueError(f"max_iterations must be >= 1, got {max_iterations!r}")
-    if not rtol > 0:
-        raise ValueError(f"rtol must be > 0, got {rtol!r}")
+    """Validate the stopping options every solver takes: rtol a finite number > 0,
+    max_iterations an integer >= 1 (:mod:`hradio.checks`)."""
+    from .. import checks
+
+    checks.integer("max_iterations", max_iterations, low=1)
+    checks.real("rtol", rtol, low=0.0, hint=" (the relative change of B that ends the sweeps)")
