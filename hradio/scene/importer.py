@@ -24,17 +24,25 @@ import warnings as _warnings
 
 import numpy as np
 
-from ..errors import HradioWarning, SceneError, UnsupportedError
+from .. import checks
+from ..errors import HradioWarning, OptionError, SceneError, UnsupportedError
 from .materials import NON_DIFFUSE_POLICIES, Albedo, map_bsdf, mapped_bsdf
 from .meshes import mesh_geometry
 from .model import BACK, FRONT, Scene, ShapeInfo
 from .plugins import BSDF_TYPES, EMITTER_TYPES, SHAPE_KINDS, child_objects, plugin_name
-from .tessellation import ANALYTIC_KINDS, cross_area, tessellate
+from .tessellation import (ANALYTIC_KINDS, MAX_TESSELLATION_TOLERANCE, MIN_TESSELLATION_TOLERANCE,
+                           cross_area, tessellate)
 from .textures import area_average, constant_value
 
 #: A triangle whose area is below this fraction of scale^2 (scale = scene bounding box diagonal)
 #: is degenerate and dropped.
 DEGENERATE_AREA_FRACTION = 1e-12
+#: A triangle with a coordinate beyond +-MAX_COORDINATE (scene units) is dropped like a
+#: non-finite one, and its corners do not count towards the scene's scale: Mitsuba traces in
+#: float32, where the products of two such coordinates (areas, dot products) pass 3.4e38 and
+#: overflow. Without it one stray vertex at 1e38 made the scale 1e38, so every other triangle,
+#: the light's included, fell below DEGENERATE_AREA_FRACTION * scale^2.
+MAX_COORDINATE = 1e18
 
 
 def load_scene(source, *, non_diffuse: str = "albedo", ignore_unsupported_emitters: bool = False,
@@ -60,8 +68,9 @@ def load_scene(source, *, non_diffuse: str = "albedo", ignore_unsupported_emitte
         warning.
     tessellation_tolerance : float, default 1e-3
         Largest distance between a tessellated analytic surface (sphere, disk rim, cylinder) and
-        the true surface, relative to the radius. The polygon is then rescaled so its area equals
-        the analytic area exactly.
+        the true surface, relative to the radius, in [MIN_TESSELLATION_TOLERANCE,
+        MAX_TESSELLATION_TOLERANCE]. The polygon is then rescaled so its area equals the analytic
+        area exactly.
 
     Returns
     -------
@@ -71,31 +80,38 @@ def load_scene(source, *, non_diffuse: str = "albedo", ignore_unsupported_emitte
     ------
     SceneError
         Missing file, malformed XML, a Mitsuba load failure, a shape with only degenerate
-        triangles, or nothing that emits.
+        triangles, a negative, NaN or infinite radiance or reflectance (naming the shape), or
+        nothing that emits (no area emitter, or only ones of zero radiance).
     UnsupportedError
         Non-area emitters (unless ignored), unsupported shape types, or non-diffuse BSDFs under
         ``non_diffuse="error"``.
     TypeError
         ``source`` is none of the accepted types.
     ValueError
-        ``non_diffuse`` is not one of :data:`NON_DIFFUSE_POLICIES`.
+        :class:`~hradio.errors.OptionError`: ``non_diffuse`` is not one of
+        :data:`NON_DIFFUSE_POLICIES`, or ``tessellation_tolerance`` is out of its range.
     """
     if non_diffuse not in NON_DIFFUSE_POLICIES:
-        raise ValueError(
+        raise OptionError(
             f"non_diffuse={non_diffuse!r} is not valid; choose one of "
             f"{', '.join(repr(p) for p in NON_DIFFUSE_POLICIES)}"
         )
-    tolerance = float(tessellation_tolerance)
-    if not (0.0 < tolerance < 1.0):
-        raise ValueError(
-            f"tessellation_tolerance={tessellation_tolerance!r} must be in (0, 1) (a fraction of "
-            "the radius; the default is 1e-3)"
-        )
+    tolerance = checks.real(
+        "tessellation_tolerance", tessellation_tolerance, low=MIN_TESSELLATION_TOLERANCE,
+        low_open=False, high=MAX_TESSELLATION_TOLERANCE,
+        hint=(f" (a fraction of the radius; default 1e-3; below {MIN_TESSELLATION_TOLERANCE:g} "
+              "a sphere would need millions of triangles)"))
     from .. import backend
 
     backend.ensure_variant()
     mi_scene, path = _load_mitsuba(source)
     return _Importer(mi_scene, path, non_diffuse, ignore_unsupported_emitters, tolerance).run()
+
+
+def _in_range(rows: np.ndarray) -> np.ndarray:
+    """bool per row: every value finite and within +-MAX_COORDINATE."""
+    with np.errstate(invalid="ignore"):
+        return np.all(np.abs(rows) <= MAX_COORDINATE, axis=1)  # NaN compares False
 
 
 def _first_line(message: str, limit: int = 400) -> str:
@@ -110,7 +126,11 @@ def _load_mitsuba(source):
     if isinstance(source, mi.Scene):
         return source, None
     if isinstance(source, (str, os.PathLike)):
-        path = pathlib.Path(source).expanduser().resolve()
+        try:
+            path = pathlib.Path(source).expanduser().resolve()
+        except (OSError, RuntimeError) as exc:  # a symlink loop: RuntimeError on Python 3.11
+            raise SceneError(f"scene file {str(source)!r} cannot be resolved ({exc}); give the path "
+                             "of a Mitsuba XML file") from None
         if not path.is_file():
             raise SceneError(f"scene file {str(path)!r} does not exist (or is not a file)")
         try:
@@ -256,6 +276,11 @@ class _Importer:
                 f"nothing emits{self.where}: radiosity would be zero everywhere; add an area "
                 "emitter to a shape (<emitter type=\"area\"> with a radiance) that is not removed"
             )
+        if not any(np.any(e[:, FRONT] > 0) for e in parts.emission):
+            lights = ", ".join(repr(i.name) for i in parts.infos if i.emitter and not i.removed)
+            raise SceneError(
+                f"nothing emits{self.where}: the area emitter(s) {lights} have zero radiance, so "
+                "radiosity would be zero everywhere; give one a radiance > 0")
         return parts.scene(sensors=list(self.mi_scene.sensors()), source=self.path,
                            warnings=self.warnings)
 
@@ -300,7 +325,10 @@ class _Importer:
             bsdf = shape.bsdf()
             key = bsdf
             if key not in mappings:
-                mapping = map_bsdf(bsdf, self.non_diffuse)
+                try:
+                    mapping = map_bsdf(bsdf, self.non_diffuse)
+                except SceneError as exc:  # a NaN or negative reflectance: name the shape
+                    raise SceneError(f"shape {name!r}{self.where}: {exc}") from None
                 mappings[key] = (mapping, mapped_bsdf(mapping))
             mapping, mapped = mappings[key]
             if mapping.lossy:
@@ -335,9 +363,9 @@ class _Importer:
 
     @staticmethod
     def min_triangle_area(geometry: list) -> float:
-        """DEGENERATE_AREA_FRACTION * scale^2, scale = the bounding box diagonal of the finite
-        corners of every kept shape (0 when there are none)."""
-        finite = [t.reshape(-1, 3)[np.all(np.isfinite(t.reshape(-1, 3)), axis=1)]
+        """DEGENERATE_AREA_FRACTION * scale^2, scale = the bounding box diagonal of the corners of
+        every kept shape that are finite and within +-MAX_COORDINATE (0 when there are none)."""
+        finite = [t.reshape(-1, 3)[_in_range(t.reshape(-1, 3))]
                   for g in geometry if g is not None for t in [g[1]]]
         points = np.concatenate(finite) if finite else np.zeros((0, 3))
         scale = float(np.linalg.norm(points.max(0) - points.min(0))) if len(points) else 0.0
@@ -375,6 +403,8 @@ class _Importer:
         if is_area:
             parts.any_emitter = True
         e, radiance = self.emission(emitter if is_area else None, tris, uvs, normals)
+        if is_area:
+            self.check_emission(name, e)
         albedos = ((front.albedo, back.albedo if back is not front else front.albedo)
                    if back is not None else (front.albedo, None))
         parts.add(info, tris, uvs, rho, e, albedos, mapped, geom, radiance)
@@ -398,11 +428,12 @@ class _Importer:
         which raises."""
         name, kind = info.name, info.kind
         area = 0.5 * np.linalg.norm(cross_area(tris), axis=1)
-        good = np.all(np.isfinite(tris.reshape(len(tris), -1)), axis=1) & np.isfinite(area)
+        good = _in_range(tris.reshape(len(tris), -1)) & np.isfinite(area)
         good &= area > min_area  # strict: a zero-size scene keeps nothing
         if not np.any(good):
             why = (f"all {len(tris)} triangles are degenerate (area < "
-                   f"{DEGENERATE_AREA_FRACTION:g} * scale^2 or non-finite coordinates)")
+                   f"{DEGENERATE_AREA_FRACTION:g} * scale^2, or coordinates non-finite or beyond "
+                   f"+-{MAX_COORDINATE:g})")
             if is_area:
                 # Its light would vanish silently: refuse.
                 raise SceneError(f"shape {name!r} ({kind}){self.where} carries an area emitter "
@@ -415,8 +446,8 @@ class _Importer:
             return None
         if not np.all(good):
             self.warn(f"shape {name!r}: dropped {int((~good).sum())} degenerate triangle(s) "
-                      f"of {len(tris)} (area < {DEGENERATE_AREA_FRACTION:g} * scale^2 or "
-                      "non-finite coordinates)")
+                      f"of {len(tris)} (area < {DEGENERATE_AREA_FRACTION:g} * scale^2, or "
+                      f"coordinates non-finite or beyond +-{MAX_COORDINATE:g})")
             tris, uvs = tris[good], uvs[good]
             if geom["kind"] == "mesh":
                 geom = dict(geom, faces=geom["faces"][good])
@@ -433,6 +464,19 @@ class _Importer:
             rho[:, BACK] = (rho[:, FRONT] if back is front
                             else area_average(back.albedo, tris, uvs, normals))
         return rho
+
+    def check_emission(self, name: str, e: np.ndarray) -> None:
+        """Refuse an area emitter whose emitted radiosity is NaN, infinite or negative anywhere
+        (a negative radiance made the refinement test always true and the solve run away; a NaN
+        gave 1000 sweeps of NaN and an image of NaN): Mitsuba accepts them, radiosity cannot."""
+        front = e[:, FRONT]
+        bad = ("NaN" if np.isnan(front).any() else "infinite" if np.isinf(front).any()
+               else "negative" if (front < 0).any() else None)
+        if bad is not None:
+            finite = front[np.isfinite(front)]
+            shown = f" (as low as {finite.min() / np.pi:.6g})" if bad == "negative" else ""
+            raise SceneError(f"shape {name!r}{self.where}: its area emitter's radiance is {bad}{shown}; "
+                             "give it a finite radiance >= 0 (<rgb name=\"radiance\" value=\"...\"/>)")
 
     @staticmethod
     def emission(emitter, tris, uvs, normals):

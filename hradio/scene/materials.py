@@ -1,8 +1,10 @@
 """Materials: every Mitsuba BSDF mapped to a diffuse albedo per side, or the shape removed.
 
 Radiosity transports light between Lambertian surfaces only, so each side of a shape gets one
-diffuse albedo rho (dimensionless, per RGB channel, clamped to [0, MAX_REFLECTANCE]): a constant,
-or a Mitsuba texture (kept as is when already in [0, 1), else baked mapped and clamped). Under
+diffuse albedo rho (dimensionless, per RGB channel, in [0, MAX_REFLECTANCE]): a constant, or a
+Mitsuba texture (kept as is when already in [0, 1), else baked mapped and clamped). Values >= 1
+are clamped to MAX_REFLECTANCE with a note; negative, NaN or infinite values raise
+:class:`~hradio.errors.SceneError` (no clamp can say what was meant). Under
 ``non_diffuse="albedo"`` the mapping is:
 
 - ``diffuse``: its ``reflectance``;
@@ -26,6 +28,7 @@ import dataclasses
 
 import numpy as np
 
+from ..errors import SceneError
 from .plugins import BSDF_TYPES, child_objects, plugin_name
 from .textures import bake, constant_value, eval_texture, texture_grid, texture_name
 
@@ -33,7 +36,7 @@ from .textures import bake, constant_value, eval_texture, texture_grid, texture_
 NON_DIFFUSE_POLICIES = ("albedo", "error")
 
 #: Largest reflectance kept. rho = 1 in a closed scene makes I - rho F singular (light is never
-#: absorbed), so any channel >= 1 (or < 0, or non-finite) is clamped to [0, MAX_REFLECTANCE].
+#: absorbed), so any channel >= 1 is clamped to MAX_REFLECTANCE.
 MAX_REFLECTANCE = 0.999
 
 #: Grey albedo given to ``conductor`` / ``roughconductor`` under ``non_diffuse="albedo"``: a metal
@@ -79,15 +82,25 @@ class Albedo:
 
 
 def _clamp(values: np.ndarray) -> np.ndarray:
-    """Values clamped to [0, MAX_REFLECTANCE] (NaN and -inf to 0, +inf to MAX_REFLECTANCE)."""
-    v = np.nan_to_num(np.asarray(values, dtype=np.float64), nan=0.0, posinf=MAX_REFLECTANCE,
-                      neginf=0.0)
-    return np.clip(v, 0.0, MAX_REFLECTANCE)
+    """Values (finite, >= 0) clamped to at most MAX_REFLECTANCE."""
+    return np.minimum(np.asarray(values, dtype=np.float64), MAX_REFLECTANCE)
 
 
 def _out_of_range(values: np.ndarray) -> bool:
-    """Whether any value is non-finite or outside [0, 1)."""
-    return bool(np.any(~np.isfinite(values)) or np.any(values >= 1.0) or np.any(values < 0.0))
+    """Whether any value is >= 1 (the finite, non-negative values :func:`_check` lets through)."""
+    return bool(np.any(values >= 1.0))
+
+
+def _check(values: np.ndarray, what: str) -> None:
+    """Raise SceneError if any value is NaN, infinite or negative (the caller names the shape)."""
+    values = np.asarray(values, dtype=np.float64)
+    for bad, mask in (("NaN", np.isnan(values)), ("infinite", np.isinf(values)),
+                      ("negative", values < 0)):
+        if mask.any():
+            count = int(mask.reshape(len(values), -1).any(axis=1).sum()) if values.ndim > 1 else 1
+            where = f" at {count} texel(s)" if values.ndim > 1 else f" {_fmt(values)}"
+            raise SceneError(f"{what} is {bad}{where}; a reflectance must be finite and in "
+                             "[0, 1): fix the BSDF's value or texture")
 
 
 def _fmt(v) -> str:
@@ -109,6 +122,7 @@ def _albedo(texture, what: str, metallic=None) -> tuple[Albedo, list]:
         value = constant_value(texture)
         if metallic is not None:
             value = value * (1.0 - constant_value(metallic)[0])
+        _check(value, what)
         if _out_of_range(value):
             clamped = _clamp(value)
             notes.append(f"reflectance {_fmt(value)} clamped to {_fmt(clamped)} "
@@ -121,14 +135,14 @@ def _albedo(texture, what: str, metallic=None) -> tuple[Albedo, list]:
     if metallic is not None:
         values = values * (1.0 - eval_texture(metallic, uv)[:, :1])
     name = texture_name(texture)
+    _check(values, f"{what} texture {name!r}")
     if metallic is None and not _out_of_range(values):
         return Albedo(value=None, texture=texture,
                       text=f"{what} texture {name!r} (mean {_fmt(values.mean(axis=0))})"), notes
     if _out_of_range(values):
-        bad = values[~np.all(np.isfinite(values) & (values >= 0) & (values < 1), axis=1)]
-        notes.append(f"texture {name!r}: {bad.shape[0]} texel(s) outside [0, 1) (max "
-                     f"{_fmt(np.nanmax(np.where(np.isfinite(bad), bad, np.nan), axis=0))}) clamped "
-                     f"to [0, {MAX_REFLECTANCE}] (MAX_REFLECTANCE)")
+        bad = values[np.any(values >= 1, axis=1)]
+        notes.append(f"texture {name!r}: {bad.shape[0]} texel(s) >= 1 (max {_fmt(bad.max(axis=0))}) "
+                     f"clamped to {MAX_REFLECTANCE} (MAX_REFLECTANCE)")
     values = _clamp(values)
     baked = bake(values, shape, to_uv, filter_type)
     suffix = " * (1 - metallic)" if metallic is not None else ""

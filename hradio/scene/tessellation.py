@@ -18,6 +18,12 @@ import numpy as np
 
 #: Shape plugins that are tessellated here (every other supported shape is a mesh in Mitsuba).
 ANALYTIC_KINDS = ("sphere", "disk", "cylinder")
+#: Smallest ``tessellation_tolerance``: a sphere's triangle count grows as 1 / tolerance (about
+#: 5.6e5 triangles at 1e-5, 45 MB of corners alone; at 1e-9 it would be 5.6e9, past any memory).
+MIN_TESSELLATION_TOLERANCE = 1e-5
+#: Largest ``tessellation_tolerance``: a chord error of half the radius is already a tetrahedron
+#: for a sphere; beyond it the area-preserving polygon no longer resembles the shape.
+MAX_TESSELLATION_TOLERANCE = 0.5
 
 
 def cross_area(tris: np.ndarray) -> np.ndarray:
