@@ -11,12 +11,53 @@ function (IEC 61966-2-1), then quantise to 8 bits.
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import math
 import os
 import pathlib
+import re
 import tempfile
 
 import numpy as np
+
+
+#: How :func:`tempfile.mkstemp` names its files after the prefix: 8 characters of these.
+_TEMP_NAME = r"[a-z0-9_]{8}"
+
+
+def _temporaries(path: pathlib.Path) -> list:
+    """The temporary files :func:`atomic_path` makes for ``path``: ``.<name>.<8 random>...``."""
+    pattern = re.compile(re.escape(f".{path.name}.") + _TEMP_NAME)
+    try:
+        return [p for p in path.parent.iterdir() if pattern.match(p.name) and p.is_file()]
+    except OSError:
+        return []
+
+
+def remove_stale_temporaries(path) -> list:
+    """Remove the temporary files of earlier writes to ``path`` that were killed before they
+    could clean up (``kill -9`` during a write), and return their paths. A temporary whose
+    writer is still alive is kept: every writer holds an exclusive ``flock`` on its temporary
+    until it is done, and the kernel drops that lock when the writer dies."""
+    removed = []
+    for tmp in _temporaries(pathlib.Path(path)):
+        try:
+            fd = os.open(tmp, os.O_RDONLY)
+        except OSError:
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:  # a live writer holds it
+            os.close(fd)
+            continue
+        try:
+            os.unlink(tmp)
+            removed.append(tmp)
+        except OSError:
+            pass
+        finally:
+            os.close(fd)
+    return removed
 
 
 @contextlib.contextmanager
@@ -27,14 +68,17 @@ def atomic_path(path, suffix: str | None = None):
     missing), named ``.<name>.<random><suffix>`` (``suffix`` defaults to ``path``'s own). On
     success it gets the mode a plain ``open`` would give (0666 less the umask, not mkstemp's
     0600) and replaces ``path`` in one rename; if the block (or the rename) raises, the temporary
-    file is removed and ``path`` is left as it was. Every file hradio and its validation write
-    goes through here.
+    file is removed and ``path`` is left as it was. A process killed outright leaves its
+    temporary behind: the next write to the same ``path`` removes it
+    (:func:`remove_stale_temporaries`). Every file hradio and its validation write goes through
+    here.
     """
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale_temporaries(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix or path.suffix, dir=path.parent)
-    os.close(fd)
     try:
+        fcntl.flock(fd, fcntl.LOCK_EX)  # marks the temporary as alive until this write is done
         yield tmp
         umask = os.umask(0)
         os.umask(umask)
@@ -43,6 +87,49 @@ def atomic_path(path, suffix: str | None = None):
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        os.close(fd)
+
+
+def check_output(path, suffixes, what: str = "output") -> pathlib.Path:
+    """``path`` if :func:`atomic_path` can write it, else :class:`~hradio.errors.OutputError`
+    naming the path and the fix: its extension must be one of ``suffixes`` (case-insensitive);
+    its name, and the longer name of its temporary, must fit the file system (NAME_MAX,
+    PATH_MAX); it must not be a folder; and a file must be creatable in its nearest existing
+    folder (the missing ones are created). Checked before any work starts, so that a long solve is not lost
+    to a typo in the output name."""
+    from .errors import OutputError
+
+    path = pathlib.Path(path)
+    if path.suffix.lower() not in suffixes:
+        raise OutputError(f"{what} {str(path)!r}: the file must end in {' or '.join(suffixes)}")
+    if path.is_dir():
+        raise OutputError(f"{what} {str(path)!r} is a folder; give a file name")
+    folder = path.absolute().parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir():
+        raise OutputError(f"{what} {str(path)!r}: {str(folder)!r} is a file, not a folder")
+    try:
+        name_max = os.pathconf(folder, "PC_NAME_MAX")
+        path_max = os.pathconf(folder, "PC_PATH_MAX")
+    except (OSError, ValueError):
+        name_max, path_max = 255, 4096
+    temporary = f".{path.name}.{'x' * 8}{path.suffix}"  # the name atomic_path's mkstemp gives
+    if len(os.fsencode(temporary)) > name_max:
+        raise OutputError(f"{what} {str(path)!r}: the name is {len(os.fsencode(path.name))} bytes; "
+                          f"with its temporary's 11 more it passes the file system's {name_max}; "
+                          "give a shorter name")
+    if len(os.fsencode(str(path.absolute()))) + 11 >= path_max:
+        raise OutputError(f"{what} {str(path)!r}: the path passes the file system's {path_max} "
+                          "bytes; give a shorter one")
+    try:  # a real file, as access(2) says yes to root even where nothing can be written
+        fd, probe = tempfile.mkstemp(prefix=".hradio-probe.", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise OutputError(f"{what} {str(path)!r}: nothing can be written in {str(folder)!r} "
+                          f"({exc.strerror}); choose another folder or fix its permissions") from None
+    return path
 
 
 def write_text(path, text: str) -> None:
