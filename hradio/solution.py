@@ -26,7 +26,7 @@ STOPPED = "stopped"
 BUDGET = "budget"
 MAX_REFINEMENTS = "max_refinements"
 
-_FORMAT = "hradio-solution-1"
+_FORMAT = "hradio-solution-2"
 
 
 def _element_array(name: str, doc: str) -> property:
@@ -190,25 +190,59 @@ class Solution:
         into the scene's sensors, or a Mitsuba sensor). ``mode``: ``"smooth"`` (interpolated
         vertex radiosity, crack-free across levels) or ``"flat"`` (one value per element).
         ``spp``: samples per pixel, filtered with the sensor's own pixel filter; ``progress``:
-        a progress bar over the render passes."""
-        from .render import render_solution
+        a progress bar over the render passes.
 
-        return render_solution(self, self._sensor(sensor), mode=mode, spp=spp, seed=seed, progress=progress)
+        Every argument is checked before anything renders: a wrong type raises TypeError, a
+        value out of range :class:`~hradio.errors.OptionError`, a sensor index out of range
+        IndexError, a sensor hradio cannot render (a radiancemeter)
+        :class:`~hradio.errors.UnsupportedError`, an empty film SceneError and a film too large
+        for the memory :class:`~hradio.errors.MemoryBudgetError` (:func:`hradio.sensors.check_sensor`)."""
+        import mitsuba as mi
+
+        from . import checks
+        from .backend import ensure_variant
+        from .registry import check_choice
+        from .render import RENDER_MODES, render_solution
+        from .sensors import UnsupportedSensor, check_sensor
+
+        ensure_variant()
+        if isinstance(sensor, bool) or not isinstance(sensor, (int, np.integer, mi.Sensor, UnsupportedSensor)):
+            raise TypeError(f"sensor must be an index into the solution's sensors or a mitsuba Sensor, got "
+                            f"{type(sensor).__name__} {sensor!r}")
+        check_choice(mode, {m: None for m in RENDER_MODES}, "render mode")
+        spp = checks.integer("spp", spp, low=1, hint=" (samples per pixel)")
+        seed = checks.integer("seed", seed, low=0, high=2**32 - 1 - spp, hint=" (the first pass's sampler seed)")
+        checks.boolean("progress", progress)
+        chosen = self._sensor(sensor)
+        check_sensor(chosen, spp=spp, textured=bool(self.scene.textured_shapes.any()),
+                     name=f"sensor {sensor}" if isinstance(sensor, (int, np.integer)) else "the sensor")
+        return render_solution(self, chosen, mode=mode, spp=spp, seed=seed, progress=progress)
 
     # ------------------------------------------------------------------ files
     def save(self, path) -> None:
-        """Write the solution (geometry, hierarchy, radiosity, stats, sensors) to one ``.npz``."""
-        from .io import atomic_path, json_safe
-        from .sensors import describe_sensor
+        """Write the solution to one ``.npz``: geometry, hierarchy, radiosity, stats, every
+        sensor in order (an unsupported one keeps its slot, refused when rendered), and the
+        textures renders evaluate (texels and lookup settings, checked to evaluate bit for bit
+        as the originals; a procedural texture that cannot be kept so is baked, with a
+        :class:`~hradio.errors.HradioWarning`). :func:`load_solution` renders the same image."""
+        import warnings
 
+        from .errors import HradioWarning, OutputError
+        from .io import atomic_path, json_safe
+        from .scene.materials import albedos_to_file
+        from .sensors import describe_sensors
+
+        path = pathlib.Path(path)
+        if path.suffix != ".npz":
+            raise OutputError(f"{path}: solutions are saved as .npz files")
         sensors = self.sensor_descriptions
         if sensors is None:
-            sensors = []
-            for s in self.scene.sensors:
-                try:
-                    sensors.append(describe_sensor(s))
-                except Exception as exc:  # an exotic sensor: keep the rest renderable
-                    sensors.append({"unsupported": f"{type(s).__name__}: {exc}"})
+            sensors = describe_sensors(self.scene.sensors)
+        albedos, albedo_arrays, inexact = albedos_to_file(self.scene._albedos)
+        for name in inexact:
+            warnings.warn(f"{path}: texture {name!r} is saved baked on a grid (hradio cannot keep this "
+                          "procedural texture exactly); renders of the loaded solution differ slightly",
+                          HradioWarning, stacklevel=2)
         meta = {
             "format": _FORMAT,
             "method": self.method,
@@ -220,6 +254,7 @@ class Solution:
             "source": self.scene.source,
             "shapes": [dataclasses.asdict(s) for s in self.scene.shapes],
             "warnings": list(self.scene.warnings),
+            "albedos": albedos,
         }
         arrays = {
             "scene_vertices": self.scene.vertices, "scene_uvs": self.scene.uvs,
@@ -230,13 +265,10 @@ class Solution:
             "tree_patch": self.tree.patch, "tree_level": self.tree.level, "tree_cell": self.tree.cell,
             "tree_parent": self.tree.parent, "tree_first_child": self.tree.first_child,
             "leaves": self.leaves, "radiosity": self.radiosity,
-            "element_reflectance": self.elements.reflectance,
+            "element_reflectance": self.elements.reflectance, **albedo_arrays,
         }
         if self.exposure is not None:
             arrays["exposure"] = np.asarray(self.exposure, dtype=np.float64)
-        path = pathlib.Path(path)
-        if path.suffix != ".npz":
-            raise ValueError(f"{path}: solutions are saved as .npz files")
         with atomic_path(path, ".npz") as tmp:
             with open(tmp, "wb") as fh:
                 np.savez_compressed(fh, meta=np.array(json.dumps(meta)), **arrays)
@@ -259,31 +291,108 @@ class Solution:
         write_ply(path, verts, faces, values, exposure=exposure)
 
 
+#: The arrays of a solution file: shape (with named dimensions: n triangles, k patches, N tree
+#: nodes, m leaves), kind (f float, i integer) and the range of the values (a named dimension
+#: as the upper end: an index into it). Every float must be finite.
+_ARRAYS = {
+    "scene_vertices": (("n", 3, 3), "f", None, None),
+    "scene_uvs": (("n", 3, 2), "f", None, None),
+    "scene_shape_index": (("n",), "i", 0, "shapes"),
+    "scene_reflectance": (("n", 2, 3), "f", 0.0, 1.0),
+    "scene_emission": (("n", 2, 3), "f", 0.0, None),
+    "patch_triangle": (("k",), "i", 0, "n"),
+    "patch_side": (("k",), "i", 0, 1),
+    "patch_reflectance": (("k", 3), "f", 0.0, 1.0),
+    "patch_emission": (("k", 3), "f", 0.0, None),
+    "tree_patch": (("N",), "i", 0, "k"),
+    "tree_level": (("N",), "i", 0, 62),
+    "tree_cell": (("N", 3), "i", 0, None),
+    "tree_parent": (("N",), "i", -1, "N"),
+    "tree_first_child": (("N",), "i", -1, "N"),
+    "leaves": (("m",), "i", 0, "N"),
+    "radiosity": (("m", 3), "f", None, None),
+    "element_reflectance": (("m", 3), "f", 0.0, 1.0),
+    "exposure": (("m",), "f", 0.0, 1.0),
+}
+#: Formats :func:`load_solution` reads (format 1 kept no textures, filters or sensor slots).
+_READABLE = (_FORMAT, "hradio-solution-1")
+
+
+def _check_arrays(arrays: dict, n_shapes: int) -> None:
+    """SolutionFileError unless every array has the shape, kind and range of :data:`_ARRAYS`."""
+    from .errors import SolutionFileError
+
+    dims = {"shapes": n_shapes}
+    for name, (shape, kind, low, high) in _ARRAYS.items():
+        if name not in arrays:
+            continue
+        a = arrays[name]
+        kinds = "f" if kind == "f" else "iu"
+        if a.ndim != len(shape) or a.dtype.kind not in kinds:
+            raise SolutionFileError(f"array {name!r} is {a.dtype} of shape {a.shape}, not "
+                                    f"{'float' if kind == 'f' else 'integer'} of shape {shape}")
+        for size, want in zip(a.shape, shape):
+            expected = dims.setdefault(want, size) if isinstance(want, str) else want
+            if size != expected:
+                known = ", ".join(f"{k}={v}" for k, v in dims.items() if k != "shapes")
+                raise SolutionFileError(f"array {name!r} has shape {a.shape}, where {shape} is expected ({known})")
+        if kind == "f" and not np.all(np.isfinite(a)):
+            bad = int((~np.isfinite(a)).reshape(len(a), -1).any(axis=1).sum()) if a.size else 0
+            raise SolutionFileError(f"array {name!r} has NaN or infinite values in {bad} of {len(a)} rows")
+        top = dims.get(high, 0) - 1 if isinstance(high, str) else high
+        if a.size and ((low is not None and a.min() < low) or (top is not None and a.max() > top)):
+            raise SolutionFileError(f"array {name!r} has values in [{a.min()}, {a.max()}], outside [{low}, {top}]")
+
+
+def _read_solution(path: pathlib.Path) -> Solution:
+    """The solution in ``path``; any fault of the file raises (load_solution names it)."""
+    from .errors import SolutionFileError
+    from .scene.materials import albedos_from_file
+
+    with np.load(path, allow_pickle=False) as z:
+        meta = json.loads(str(z["meta"]))
+        if not isinstance(meta, dict) or meta.get("format") not in _READABLE:
+            got = meta.get("format") if isinstance(meta, dict) else type(meta).__name__
+            raise SolutionFileError(f"unknown solution format {got!r} (expected {_FORMAT})")
+        missing = [k for k in _ARRAYS if k not in z.files and k != "exposure"]
+        if missing:
+            raise SolutionFileError(f"the file lacks the arrays {', '.join(missing)}")
+        arrays = {k: z[k] for k in _ARRAYS if k in z.files}  # reading decompresses: zlib faults here
+        shapes = [ShapeInfo(**{**s, "triangle_range": tuple(s["triangle_range"])}) for s in meta["shapes"]]
+        _check_arrays(arrays, len(shapes))
+        albedos = albedos_from_file(meta.get("albedos", []), z)
+    sensor_descriptions = list(meta["sensors"])
+    scene = Scene(vertices=arrays["scene_vertices"], uvs=arrays["scene_uvs"], shape_index=arrays["scene_shape_index"],
+                  reflectance=arrays["scene_reflectance"], emission=arrays["scene_emission"], shapes=shapes,
+                  sensors=[], source=meta["source"], warnings=list(meta["warnings"]), _albedos=albedos)
+    patches = Patches(triangle=arrays["patch_triangle"], side=arrays["patch_side"],
+                      reflectance=arrays["patch_reflectance"], emission=arrays["patch_emission"])
+    tree = ElementTree(patch=arrays["tree_patch"], level=arrays["tree_level"], cell=arrays["tree_cell"],
+                       parent=arrays["tree_parent"], first_child=arrays["tree_first_child"])
+    leaves = arrays["leaves"]
+    elements = make_elements(scene, patches, tree.patch[leaves], tree.level[leaves], tree.cell[leaves])
+    elements.reflectance = arrays["element_reflectance"]
+    return Solution(scene=scene, patches=patches, tree=tree, leaves=leaves, elements=elements,
+                    radiosity=arrays["radiosity"], stats=meta["stats"], status=meta["status"],
+                    message=meta["message"], method=meta["method"], options=meta["options"],
+                    sensor_descriptions=sensor_descriptions, exposure=arrays.get("exposure"))
+
+
 def load_solution(path) -> Solution:
-    """Read a solution written by :meth:`Solution.save`; it renders without the original scene."""
+    """Read a solution written by :meth:`Solution.save`; it renders without the original scene,
+    the same image as before saving. Any fault of the file (missing, truncated, corrupt,
+    another format, arrays out of range, NaN radiosity) raises one
+    :class:`~hradio.errors.SolutionFileError` naming the file and the fault."""
+    from .errors import SolutionFileError
+
     path = pathlib.Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such solution file")
+        raise SolutionFileError(f"{path}: no such solution file")
     try:
-        z = np.load(path, allow_pickle=False)
-        meta = json.loads(str(z["meta"]))
-    except Exception as exc:
-        raise ValueError(f"{path}: not an hradio solution file ({exc})") from None
-    if meta.get("format") != _FORMAT:
-        raise ValueError(f"{path}: unknown solution format {meta.get('format')!r} (expected {_FORMAT})")
-    shapes = [ShapeInfo(**{**s, "triangle_range": tuple(s["triangle_range"])}) for s in meta["shapes"]]
-    scene = Scene(vertices=z["scene_vertices"], uvs=z["scene_uvs"], shape_index=z["scene_shape_index"],
-                  reflectance=z["scene_reflectance"], emission=z["scene_emission"], shapes=shapes,
-                  sensors=[], source=meta["source"], warnings=meta["warnings"])
-    patches = Patches(triangle=z["patch_triangle"], side=z["patch_side"],
-                      reflectance=z["patch_reflectance"], emission=z["patch_emission"])
-    tree = ElementTree(patch=z["tree_patch"], level=z["tree_level"], cell=z["tree_cell"],
-                       parent=z["tree_parent"], first_child=z["tree_first_child"])
-    leaves = z["leaves"]
-    elements = make_elements(scene, patches, tree.patch[leaves], tree.level[leaves], tree.cell[leaves])
-    elements.reflectance = z["element_reflectance"]
-    sensors = [d for d in meta["sensors"] if "unsupported" not in d]
-    return Solution(scene=scene, patches=patches, tree=tree, leaves=leaves, elements=elements,
-                    radiosity=z["radiosity"], stats=meta["stats"], status=meta["status"],
-                    message=meta["message"], method=meta["method"], options=meta["options"],
-                    sensor_descriptions=sensors, exposure=z["exposure"] if "exposure" in z.files else None)
+        return _read_solution(path)
+    except SolutionFileError as exc:
+        raise SolutionFileError(f"{path}: not a usable hradio solution file: {exc}") from None
+    except Exception as exc:  # zlib.error, BadZipFile, KeyError, EOFError, JSON errors, ...
+        text = " ".join(str(exc).split())[:200]
+        raise SolutionFileError(f"{path}: not an hradio solution file, or a damaged one "
+                                f"({type(exc).__name__}: {text}); save the solution again") from None

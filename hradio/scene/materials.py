@@ -246,3 +246,62 @@ def mapped_bsdf(mapping):
         if mapping.back is not mapping.front:
             bsdf["back"] = _diffuse_dict(mapping.back.albedo)
     return mi.load_dict(bsdf)
+
+
+def _per_side(pairs: list, convert) -> list:
+    """``convert(shape, side, item, pair, done)`` for every side of every shape that is not None
+    (``done``: the sides of this shape converted so far), keeping the Nones."""
+    out = []
+    for k, pair in enumerate(pairs):
+        if pair is None:
+            out.append(None)
+            continue
+        done = []
+        for side, item in enumerate(pair):
+            done.append(None if item is None else convert(k, side, item, pair, done))
+        out.append(done)
+    return out
+
+
+def albedos_to_file(albedos: list) -> tuple[list, dict, list]:
+    """What a solution file keeps of :attr:`Scene._albedos` (the per-shape, per-side albedos
+    that textured renders evaluate): (JSON list, arrays, names of textures kept only baked).
+
+    Per shape None (removed) or two sides, each None (does not reflect), ``{"same": True}`` (the
+    back shares the front's albedo), ``{"value": rgb}`` or ``{"texture": description, "arrays":
+    names}`` with the texture's arrays (its texels) as ``albedo_<shape>_<side>_<name>``
+    (:func:`.textures.describe_texture`)."""
+    from .textures import describe_texture, texture_name
+
+    arrays, inexact = {}, []
+
+    def to_file(k, side, albedo, pair, done):
+        if side == 1 and albedo is pair[0]:
+            return {"same": True}
+        if albedo.texture is None:
+            return {"value": [float(c) for c in albedo.value], "text": albedo.text}
+        desc, data, exact = describe_texture(albedo.texture)
+        if not exact:
+            inexact.append(texture_name(albedo.texture))
+        arrays.update({f"albedo_{k}_{side}_{name}": array for name, array in data.items()})
+        return {"texture": desc, "arrays": sorted(data), "text": albedo.text}
+
+    return _per_side(albedos, to_file), arrays, inexact
+
+
+def albedos_from_file(listing: list, arrays) -> list:
+    """:attr:`Scene._albedos` back from :func:`albedos_to_file`'s list and arrays (a mapping of
+    array names, e.g. an open ``.npz``); raises SceneError on texels that are not finite."""
+    from .textures import texture_from_description
+
+    def from_file(k, side, entry, pair, done):
+        if entry.get("same"):
+            return done[0]
+        if "value" in entry:
+            return Albedo(value=np.asarray(entry["value"], dtype=np.float64), text=entry["text"])
+        data = {name: np.asarray(arrays[f"albedo_{k}_{side}_{name}"]) for name in entry["arrays"]}
+        if not all(np.all(np.isfinite(a)) for a in data.values()):
+            raise SceneError(f"the texture of shape {k} has non-finite texels")
+        return Albedo(value=None, texture=texture_from_description(entry["texture"], data), text=entry["text"])
+
+    return [None if sides is None else tuple(sides) for sides in _per_side(listing, from_file)]

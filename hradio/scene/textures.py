@@ -103,15 +103,23 @@ def texture_grid(texture):
     return uv, (h, w), to_uv, filter_type
 
 
-def bake(values: np.ndarray, shape, to_uv, filter_type):
-    """A float (linear) bitmap texture holding ``values`` (m, 3) on the grid of texture_grid."""
+def bake(values: np.ndarray, shape, to_uv, filter_type, wrap_mode: str = "repeat", accel: bool = True,
+         srgb: bool = False):
+    """A bitmap texture holding ``values`` (m, c) on the grid of texture_grid: float (linear)
+    values as they are; 8-bit values (``uint8``, how Mitsuba keeps an 8-bit image file) decoded
+    from sRGB at each lookup where ``srgb``, as Mitsuba does for such a file."""
     import mitsuba as mi
 
     h, w = shape
-    bitmap = mi.Bitmap(np.ascontiguousarray(values.reshape(h, w, 3), dtype=np.float32))
-    d = {"type": "bitmap", "bitmap": bitmap, "raw": True, "filter_type": filter_type}
+    values = np.asarray(values)
+    dtype = np.uint8 if values.dtype == np.uint8 else np.float32
+    bitmap = mi.Bitmap(np.ascontiguousarray(values.reshape(h, w, -1), dtype=dtype))
+    if srgb:
+        bitmap.set_srgb_gamma(True)
+    d = {"type": "bitmap", "bitmap": bitmap, "raw": not srgb, "filter_type": filter_type,
+         "wrap_mode": wrap_mode, "accel": bool(accel)}
     if to_uv is not None:
-        d["to_uv"] = mi.ScalarTransform3f(to_uv.tolist())
+        d["to_uv"] = mi.ScalarTransform3f(np.asarray(to_uv).tolist())
     return mi.load_dict(d)
 
 
@@ -148,3 +156,74 @@ def area_average(albedo, tris, uvs, normals) -> np.ndarray:
     values = albedo.eval(uv, p, normals[rep])
     return values.reshape(n, s, 3).mean(axis=1)
 
+
+
+#: Points at which a texture saved with a solution is compared with the original
+#: (:func:`describe_texture`): uniform in [-1.25, 2.25]^2 (so that the wrap mode shows), fixed seed.
+SAVE_PROBE_POINTS = 4096
+
+
+def _candidates(texture) -> list:
+    """Descriptions that may rebuild ``texture`` exactly: a bitmap's texels with each filter,
+    wrap mode and lookup; a checkerboard of two constant colours."""
+    import mitsuba as mi
+
+    from .plugins import child_objects
+
+    name = texture.class_name()
+    params = mi.traverse(texture)
+    to_uv = np.array(params["to_uv"].matrix, dtype=np.float64).reshape(3, 3).tolist() if "to_uv" in params else None
+    if "Bitmap" in name:
+        data = np.array(params["data"])  # float32, or uint8 for an 8-bit image file
+        if data.dtype != np.uint8:
+            data = data.astype(np.float32)
+        encodings = (True, False) if data.dtype == np.uint8 else (False,)
+        return [({"type": "bitmap", "to_uv": to_uv, "filter_type": f, "wrap_mode": w, "accel": a, "srgb": e},
+                 {"data": data})
+                for e in encodings for a in (True, False) for f in ("bilinear", "nearest")
+                for w in ("repeat", "mirror", "clamp")]
+    if name == "Checkerboard":
+        kinds = {"UniformSpectrum": "uniform", "SRGBReflectanceSpectrum": "rgb"}
+        children = child_objects(texture)
+        colours = {}
+        for key in ("color0", "color1"):
+            kind = kinds.get(children[key].class_name())
+            if kind is None or f"{key}.value" not in params:
+                return []
+            value = np.array(params[f"{key}.value"], dtype=np.float64).ravel().tolist()
+            colours[key] = {"type": kind, "value": value[0] if kind == "uniform" else value}
+        return [({"type": "checkerboard", "to_uv": to_uv, **colours}, {})]
+    return []
+
+
+def texture_from_description(desc: dict, arrays: dict):
+    """The Mitsuba texture of a :func:`describe_texture` description and its arrays."""
+    import mitsuba as mi
+
+    if desc["type"] in ("bitmap", "baked"):
+        data = arrays["data"]
+        return bake(data, data.shape[:2], desc["to_uv"], desc["filter_type"],
+                    desc.get("wrap_mode", "repeat"), desc.get("accel", True), desc.get("srgb", False))
+    if desc["type"] == "checkerboard":
+        d = {"type": "checkerboard", "color0": desc["color0"], "color1": desc["color1"]}
+        if desc["to_uv"] is not None:
+            d["to_uv"] = mi.ScalarTransform3f(desc["to_uv"])
+        return mi.load_dict(d)
+    raise ValueError(f"unknown texture description {desc['type']!r}")
+
+
+def describe_texture(texture) -> tuple[dict, dict, bool]:
+    """(description, arrays, exact): what a solution file keeps of a texture so that it
+    renders the same. The first of :func:`_candidates` whose rebuilt texture agrees bit for bit
+    with ``texture`` at SAVE_PROBE_POINTS points is kept (``exact``); a texture with none (a
+    procedural texture other than a checkerboard of constants) is baked on
+    :func:`texture_grid`'s grid, and ``exact`` is False."""
+    uv = np.random.default_rng(0).uniform(-1.25, 2.25, size=(SAVE_PROBE_POINTS, 2))
+    want = eval_texture(texture, uv)
+    for desc, arrays in _candidates(texture):
+        if np.array_equal(eval_texture(texture_from_description(desc, arrays), uv), want):
+            return desc, arrays, True
+    grid, shape, to_uv, filter_type = texture_grid(texture)
+    data = eval_texture(texture, grid).reshape(shape[0], shape[1], 3).astype(np.float32)
+    desc = {"type": "baked", "to_uv": None if to_uv is None else to_uv.tolist(), "filter_type": filter_type}
+    return desc, {"data": data}, False
