@@ -6,8 +6,10 @@
     hradio render SOL.npz -o OUT.exr ...      (re-render a saved solution, no solve)
     hradio info SCENE.xml
 
-Errors are reported in one line naming the file and the fix (exit status 2); outputs are written
-atomically, so a failed run leaves nothing half-written.
+Every input is checked before any work starts (options, output names and folders, the scene, its
+sensors, film sizes and the memory of the solve and of the render); a refusal is one line naming
+the file, the object and the fix, with exit status 2. A failure during the run exits 1, Ctrl-C
+130. Outputs are written atomically, so a failed run leaves nothing half-written.
 """
 
 from __future__ import annotations
@@ -57,30 +59,97 @@ def _parser():
     return p
 
 
-def _sensor_list(arg, n):
+def _options(args) -> dict:
+    """The solver options of the command line, checked (types and ranges) before the scene is
+    read; the dense default ``max_edge`` needs the scene and is filled in later."""
+    from hradio.errors import OptionError
+    from hradio.solvers.dense import check_dense_options
+    from hradio.solvers.options import HierarchicalOptions
+
+    options = {"rtol": args.rtol}
+    if args.method == "dense":
+        if args.eps is not None or args.min_area is not None:
+            raise OptionError("--eps and --min-area apply to --method hierarchical; use --max-edge")
+        if args.link_budget is not None or args.clustering != "auto":
+            raise OptionError("--link-budget and --clustering apply to --method hierarchical")
+        options["max_edge"] = args.max_edge
+        check_dense_options(max_edge=args.max_edge, rtol=args.rtol, max_iterations=1000, n_rays=4, seed=0,
+                            memory_limit=None)
+        return options
+    for key in ("eps", "min_area", "max_edge", "link_budget"):
+        if getattr(args, key) is not None:
+            options[key] = getattr(args, key)
+    if args.clustering != "auto":
+        options["clustering"] = args.clustering == "on"
+    HierarchicalOptions(**options)
+    return options
+
+
+def _sensor_list(arg: str, sensors: list) -> list:
+    """Indices of the sensors to render: ``--sensor N`` (refused out of range) or ``all`` (the
+    ones hradio can render; none is an error)."""
+    from hradio.errors import OptionError
+    from hradio.sensors import is_renderable
+
+    n = len(sensors)
     if arg == "all":
-        return list(range(n))
+        keep = [k for k, s in enumerate(sensors) if is_renderable(s)]
+        for k in sorted(set(range(n)) - set(keep)):
+            print(f"warning: --sensor all skips sensor {k}, which hradio cannot render", file=sys.stderr)
+        if not keep:
+            raise OptionError(f"--sensor all: the scene has {n} sensor(s) and none hradio can render; add a "
+                              "perspective, orthographic or thinlens sensor")
+        return keep
     try:
         k = int(arg)
     except ValueError:
-        raise SystemExit(f"hradio: --sensor must be an index or 'all', got {arg!r}") from None
+        raise OptionError(f"--sensor must be an index or 'all', got {arg!r}") from None
     if not 0 <= k < n:
-        raise SystemExit(f"hradio: --sensor {k} is out of range: the scene has {n} sensor(s)")
+        raise OptionError(f"--sensor {k} is out of range: the scene has {n} sensor(s)"
+                          + ("; add one to the scene" if n == 0 else f"; use 0 to {n - 1}"))
     return [k]
 
 
+def _outputs(args, indices: list) -> list:
+    """(sensor index, EXR path, PNG path or None) of every image to write, each checked to be
+    writable (:func:`hradio.io.check_output`)."""
+    from hradio.io import check_output
+
+    out = pathlib.Path(args.output)
+    plan = []
+    for k in indices:
+        path = out if args.sensor != "all" else out.with_name(f"{out.stem}_{k}{out.suffix}")
+        check_output(path, (".exr",), "-o")
+        png = check_output(path.with_suffix(".png"), (".png",), "--png") if args.png else None
+        plan.append((k, path, png))
+    return plan
+
+
 def _render(args):
+    import numpy as np
+
     import hradio
+    from hradio import checks
+    from hradio.errors import RunError
+    from hradio.io import check_output
     from hradio.mesh import max_edge_for_budget
+    from hradio.sensors import check_sensor
 
     timings = {}
     t0 = time.perf_counter()
     src = pathlib.Path(args.scene)
-    out = pathlib.Path(args.output)
-    if out.suffix.lower() != ".exr":
-        raise SystemExit(f"hradio: the output must be an .exr file, got {out}")
-    if src.suffix == ".npz":
+    # ---- everything that can be checked without the scene
+    check_output(args.output, (".exr",), "-o")
+    if args.save_solution:
+        check_output(args.save_solution, (".npz",), "--save-solution")
+    checks.integer("--spp", args.spp, low=1)
+    checks.real("--exposure", args.exposure, hint=" (stops)")
+    options = None if src.suffix == ".npz" else _options(args)
+    # ---- the scene (or solution), then its sensors and outputs, before any solve
+    if options is None:
         solution = hradio.load_solution(src)
+        scene = solution.scene
+        sensors = solution.sensors
         timings["load solution"] = time.perf_counter() - t0
     else:
         with warnings.catch_warnings(record=True) as caught:
@@ -91,34 +160,39 @@ def _render(args):
         if len(caught) > MAX_WARNINGS_SHOWN:
             print(f"warning: ... and {len(caught) - MAX_WARNINGS_SHOWN} more; `hradio info {src}` lists them all",
                   file=sys.stderr)
+        sensors = scene.sensors
         timings["import"] = time.perf_counter() - t0
-        options = {"rtol": args.rtol, "progress": not args.quiet}
+    indices = _sensor_list(args.sensor, sensors)
+    plan = _outputs(args, indices)
+    textured = bool(scene.textured_shapes.any())
+    for k in indices:
+        check_sensor(sensors[k], spp=args.spp, textured=textured, name=f"sensor {k} of {src}")
+    if options is not None:
+        options["progress"] = not args.quiet
         if args.method == "dense":
-            if args.eps is not None or args.min_area is not None:
-                raise SystemExit("hradio: --eps and --min-area apply to --method hierarchical; use --max-edge")
-            options["max_edge"] = args.max_edge or max_edge_for_budget(scene, DEFAULT_ELEMENT_BUDGET)
+            if options["max_edge"] is None:
+                options["max_edge"] = max_edge_for_budget(scene, DEFAULT_ELEMENT_BUDGET)
+            from hradio.solvers.dense import dense_memory
+
+            dense_memory(scene, options["max_edge"])
             setting = f"max_edge {options['max_edge']:.4g}"
         else:
-            if args.eps is not None:
-                options["eps"] = args.eps
-            if args.min_area is not None:
-                options["min_area"] = args.min_area
-            if args.max_edge is not None:
-                options["max_edge"] = args.max_edge
-            if args.link_budget is not None:
-                options["link_budget"] = args.link_budget
-            if args.clustering != "auto":
-                options["clustering"] = args.clustering == "on"
             setting = ", ".join(f"{k} {v:.4g}" for k, v in options.items() if k in ("eps", "min_area", "max_edge")) or "defaults"
+            from hradio.mesh import patches_of
             from hradio.solvers.options import HierarchicalOptions, estimate
 
-            est = estimate(scene, **{k: v for k, v in options.items() if k in ("eps", "clustering")})
-            budget = HierarchicalOptions(link_budget=options.get("link_budget")).budgets()[0]
+            opts = HierarchicalOptions(**{k: v for k, v in options.items() if k != "progress"})
+            opts.base_levels(scene, patches_of(scene))  # refuses a base mesh that cannot fit
+            est = estimate(scene, eps=opts.eps, clustering=opts.clustering)
+            budget = opts.budgets()[0]
             print(f"{src}: estimate for this solve: {est['patches']} patches, about {est['links']:.3g} links, "
                   f"{est['memory_gib']:.2g} GiB (a rough model); the link budget is {budget:.3g} links "
                   f"(--link-budget to change it)", file=sys.stderr)
         print(f"{src}: {scene.n_triangles} triangles, {len(scene.shapes)} shapes; {args.method} ({setting})",
               file=sys.stderr)
+    # ---- the run: a fault from here on is a failure of the run (exit 1), not of the input
+    args.running = True
+    if options is not None:
         solution = hradio.solve(scene, method=args.method, **options)
         for phase, sec in solution.stats.get("seconds", {}).items():
             if phase != "total":
@@ -128,16 +202,16 @@ def _render(args):
               f"{links} links", file=sys.stderr)
         if args.save_solution:
             solution.save(args.save_solution)
-    sensors = _sensor_list(args.sensor, len(solution.sensors))
-    for k in sensors:
+    for k, path, png in plan:
         t = time.perf_counter()
         image = solution.render(k, mode=args.mode, spp=args.spp, progress=not args.quiet)
         timings[f"render sensor {k}"] = time.perf_counter() - t
-        path = out if args.sensor != "all" else out.with_name(f"{out.stem}_{k}{out.suffix}")
+        if not np.all(np.isfinite(image)):
+            raise RunError(f"sensor {k}: the image has {int((~np.isfinite(image)).any(axis=2).sum())} pixels of "
+                           f"NaN or infinite radiance; nothing is written for it (a fault of the solve: report it)")
         hradio.write_exr(path, image)
         print(f"wrote {path} ({image.shape[1]} x {image.shape[0]})", file=sys.stderr)
-        if args.png:
-            png = path.with_suffix(".png")
+        if png is not None:
             hradio.write_png(png, image, exposure=args.exposure)
             print(f"wrote {png}", file=sys.stderr)
     timings["total"] = time.perf_counter() - t0
@@ -162,18 +236,33 @@ def _info(args):
     return 0
 
 
+#: Exit statuses: the input was refused (before any work), the run failed, interrupted (SIGINT).
+EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 2, 1, 130
+
+
 def main(argv=None) -> int:
+    """Run ``hradio`` with ``argv``; returns the exit status: 0 done, EXIT_BAD_INPUT (2) for
+    input refused before any work (scene, options, outputs, sensors, memory), EXIT_FAILED (1)
+    for a failure during the run, EXIT_INTERRUPTED (130) on Ctrl-C. Every error is one line."""
     args = _parser().parse_args(argv)
-    from hradio.errors import HradioError
+    args.running = False
+    from hradio.errors import HradioError, RunError
 
     try:
         return {"render": _render, "info": _info}[args.command](args)
-    except (HradioError, FileNotFoundError, ValueError, IndexError, MemoryError) as exc:
-        print(f"hradio: error: {exc}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         print("hradio: interrupted; nothing half-written was left behind", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    except Exception as exc:  # one line each, never a traceback
+        refused = isinstance(exc, HradioError) and not isinstance(exc, RunError)
+        if not args.running:
+            refused |= isinstance(exc, (TypeError, ValueError, IndexError, OSError))
+        text = " ".join(str(exc).split())
+        if refused:
+            print(f"hradio: error: {text}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        print(f"hradio: failed: {type(exc).__name__}: {text}", file=sys.stderr)
+        return EXIT_FAILED
 
 
 if __name__ == "__main__":
