@@ -85,3 +85,49 @@ def test_json_safe_strict_and_round_trip():
     back = json.loads(json.dumps(kept))
     assert math.isnan(back["f"][0]) and back["f"][1:] == [math.inf, 2.0]
     assert back["1"] == [0.5, [0, 1, 2]] and type(back["1"][1][0]) is int and back["b"] is True
+
+
+WRITER = """
+import sys, time
+from hradio.io import atomic_path
+with atomic_path(sys.argv[1]) as tmp:
+    with open(tmp, "wb") as f:
+        f.write(b"half an image")
+    print(tmp, flush=True)
+    time.sleep(120)
+"""
+
+
+def _writer(target):
+    """A child process inside atomic_path(target), stopped half-way; returns it and its temporary."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    child = subprocess.Popen([sys.executable, "-c", WRITER, str(target)], cwd=root, stdout=subprocess.PIPE, text=True)
+    return child, child.stdout.readline().strip()
+
+
+def test_a_killed_write_leaves_a_temporary_the_next_write_removes(tmp_path):
+    # Expected: SIGKILL lets no cleanup run, so a writer killed inside atomic_path leaves its
+    # .NAME.<8 random>.exr beside the target; the next write to the same path removes it, while
+    # the temporary of a writer still alive (it holds a flock on it) is kept, by that write and
+    # by the killed writer's own start.
+    import signal
+
+    target = tmp_path / "out.exr"
+    alive, alive_tmp = _writer(target)
+    dead, dead_tmp = _writer(target)  # its own start keeps the live writer's temporary
+    os.kill(dead.pid, signal.SIGKILL)
+    dead.wait()
+    try:
+        assert os.path.exists(dead_tmp) and os.path.exists(alive_tmp)
+        write_text(target, "whole")
+        assert not os.path.exists(dead_tmp) and os.path.exists(alive_tmp)
+        assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["out.exr", os.path.basename(alive_tmp)])
+    finally:
+        alive.kill()
+        alive.wait()
+        alive.stdout.close()
+        dead.stdout.close()
