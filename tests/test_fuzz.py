@@ -11,7 +11,7 @@ small inputs: each either gives a clear error or a result that obeys the physics
   absorbed = emitted; Cohen & Wallace 1993, eq. 2.9 summed over the elements), have B >= E and
   are deterministic bit for bit.
 
-Examples are few (``max_examples`` 10-25) and without deadline, so the whole file takes seconds;
+Examples are few (``max_examples`` 8-30) and without deadline, so the whole file takes seconds;
 hypothesis keeps failing examples in its database and replays them first.
 """
 
