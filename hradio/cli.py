@@ -184,6 +184,7 @@ def _render(args):
             opts = HierarchicalOptions(**{k: v for k, v in options.items() if k != "progress"})
             opts.base_levels(scene, patches_of(scene))  # refuses a base mesh that cannot fit
             est = estimate(scene, eps=opts.eps, clustering=opts.clustering)
+            opts.check_initial_links(est["patches"], est["clustering"])
             budget = opts.budgets()[0]
             print(f"{src}: estimate for this solve: {est['patches']} patches, about {est['links']:.3g} links, "
                   f"{est['memory_gib']:.2g} GiB (a rough model); the link budget is {budget:.3g} links "

@@ -9,7 +9,7 @@ import pytest
 import hradio
 from hradio.formfactor import triangle_form_factors
 
-from builders import SCENES, shape_means
+from builders import SCENES, array_scene, shape_means
 
 
 def _match(h, d):
@@ -302,3 +302,21 @@ def test_base_mesh_furnace_and_memory_refusal():
         hradio.solve(scene, method="hierarchical", max_edge=1e-4)
     with pytest.raises(ValueError, match="max_edge"):
         hradio.solve(scene, method="hierarchical", max_edge=-1.0)
+
+
+def test_unclustered_start_that_cannot_fit_is_refused_before_it_is_built(monkeypatch):
+    """Without clustering the solve starts from up to k (k - 1) links; 2000 patches make 4.0e6,
+    2.61 GiB at BYTES_PER_LINK = 700, refused at a 1 GiB memory_limit before initial_links runs
+    (it builds all k (k - 1) / 2 pairs at once)."""
+    from hradio.solvers import hierarchical
+
+    rng = np.random.default_rng(0)
+    tris = rng.uniform(0.0, 1.0, size=(2000, 3, 3))
+    scene = array_scene(tris, 0.5, 1.0)
+
+    def reached(*args, **kwargs):
+        pytest.fail("initial_links was built")
+
+    monkeypatch.setattr(hierarchical, "initial_links", reached)
+    with pytest.raises(hradio.MemoryBudgetError, match=r"2000 patches start from up to 4e\+06 links, about 2.61 GiB"):
+        hradio.solve(scene, clustering=False, memory_limit=1 << 30)

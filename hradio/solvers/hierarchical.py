@@ -127,6 +127,10 @@ def _start(scene: Scene, options: HierarchicalOptions, link_budget: int, seconds
     oracle = get_oracle(options.oracle)
     patches = patches_of(scene)
     base_levels = options.base_levels(scene, patches)
+    clustering = options.clustering
+    if clustering is None:
+        clustering = patches.n_patches > CLUSTER_MIN_PATCHES
+    options.check_initial_links(patches.n_patches, clustering)  # before any of them is built
     t_start = time.perf_counter()
     visibility = Visibility(scene, seed=options.seed)
     sampler = Exposure(scene, visibility, seed=options.seed) if options.exposure or options.closure else None
@@ -138,9 +142,6 @@ def _start(scene: Scene, options: HierarchicalOptions, link_budget: int, seconds
         h.split_to(base_levels)
         if options.min_area is None:  # the leaves are the base mesh (like the dense solver's)
             min_area = float(h.nodes.areas[h.tree.first_child < 0].min())
-    clustering = options.clustering
-    if clustering is None:
-        clustering = h.patches.n_patches > CLUSTER_MIN_PATCHES
     cl = None
     if clustering:
         roots = np.arange(h.patches.n_patches)

@@ -216,6 +216,20 @@ class HierarchicalOptions:
                 "refinement then makes the leaves it needs)")
         return level_for_max_edge(scene, patches.triangle, self.max_edge)
 
+    def check_initial_links(self, n_patches: int, clustering: bool) -> None:
+        """Without clustering the solve starts from a link for every facing pair of patches,
+        up to k (k - 1) for k patches, all built at once: refuse a start that the memory limit
+        cannot hold (BYTES_PER_LINK each), before it is built."""
+        if clustering:
+            return
+        n = float(n_patches) * (n_patches - 1)
+        limit = self.memory()
+        if n * BYTES_PER_LINK > limit:
+            raise MemoryBudgetError(
+                f"without clustering the {n_patches} patches start from up to {n:.3g} links, about "
+                f"{n * BYTES_PER_LINK / 2**30:.3g} GiB, more than the {limit / 2**30:.2f} GiB allowed "
+                "(memory_limit); turn clustering on (clustering=True, --clustering on)")
+
     def as_dict(self) -> dict:
         """The options as a plain dict (what :attr:`hradio.Solution.options` records)."""
         return dataclasses.asdict(self)
