@@ -1,7 +1,9 @@
-"""Small scenes built directly from arrays, for tests that need no XML import."""
+"""Small scenes built directly from arrays, for tests that need no XML import, and the helpers
+several test files share."""
 
 from __future__ import annotations
 
+import contextlib
 import pathlib
 
 import numpy as np
@@ -56,3 +58,17 @@ def array_scene(triangles, reflectance, emission, *, twosided=None, shape_index=
                  shapes=shapes, sensors=list(sensors))
 
 
+@contextlib.contextmanager
+def one_thread():
+    """Render on one thread: Mitsuba adds samples into pixels atomically, in an order that
+    varies between threads, so two renders of the very same solution differ in the last bit
+    where a pixel filter is wider than a pixel (4 of 30 repeated renders at 2 threads,
+    measured; none at 1)."""
+    import drjit as dr
+
+    threads = dr.thread_count()
+    dr.set_thread_count(1)
+    try:
+        yield
+    finally:
+        dr.set_thread_count(threads)

@@ -27,7 +27,7 @@ from hradio.cli import main
 from hradio.errors import (HradioWarning, MemoryBudgetError, OptionError, OutputError, SceneError,
                            SolutionFileError, UnsupportedError)
 
-from builders import ROOT, SCENES
+from builders import ROOT, SCENES, one_thread
 
 hradio.ensure_variant()
 import mitsuba as mi  # noqa: E402
@@ -164,7 +164,8 @@ def _(c):
     assert "stddev=0.30" in str(loaded.sensors[1].film().rfilter())
     with pytest.raises(UnsupportedError, match="RadianceMeter"):
         loaded.render(0)
-    np.testing.assert_array_equal(loaded.render(1, spp=2), solution.render(1, spp=2))
+    with one_thread():  # where Mitsuba's own pixel accumulation is repeatable
+        np.testing.assert_array_equal(loaded.render(1, spp=2), solution.render(1, spp=2))
 
 
 @case("film 60000 x 60000 unguarded, 0 x 0 a drjit traceback after the solve", "bad")

@@ -2,7 +2,8 @@
 
 The expected value of every render comparison is exact equality: the loaded solution holds the
 same radiosity, geometry, textures (texels and lookup settings) and sensors (camera, film, pixel
-filter with its parameters, sampler), so the same rays meet the same values. Before, textures
+filter with its parameters, sampler), so the same rays meet the same values (rendered on one
+thread, where Mitsuba's own accumulation is repeatable: :func:`one_thread`). Before, textures
 were lost (a smooth render 53% L1 off), a gaussian filter's stddev came back as its default, a
 radiancemeter's slot was dropped so that the perspective sensor behind it became sensor 0, and a
 damaged file gave zlib.error or KeyError tracebacks: each is a test here.
@@ -19,7 +20,7 @@ import pytest
 import hradio
 from hradio.errors import HradioWarning, SolutionFileError, UnsupportedError
 
-from builders import SCENES
+from builders import SCENES, one_thread
 
 hradio.ensure_variant()
 import mitsuba as mi  # noqa: E402
@@ -68,8 +69,9 @@ def saved_and_loaded(solution, path):
 def test_every_repository_scene_renders_bit_for_bit_after_save_and_load(tmp_path, xml):
     solution = hradio.solve(hradio.load_scene(SCENES / xml), **FAST)
     loaded = saved_and_loaded(solution, tmp_path / "s.npz")
-    for mode, spp in (("smooth", 2), ("flat", 1)):
-        np.testing.assert_array_equal(loaded.render(0, mode=mode, spp=spp), solution.render(0, mode=mode, spp=spp))
+    with one_thread():
+        for mode, spp in (("smooth", 2), ("flat", 1)):
+            np.testing.assert_array_equal(loaded.render(0, mode=mode, spp=spp), solution.render(0, mode=mode, spp=spp))
 
 
 def test_textures_filters_samplers_and_sensor_slots_survive(tmp_path):
@@ -86,9 +88,10 @@ def test_textures_filters_samplers_and_sensor_slots_survive(tmp_path):
     assert "stddev=0.30" in str(loaded.sensors[1].film().rfilter())
     assert "B=0.250000, C=0.400000" in str(loaded.sensors[2].film().rfilter())
     assert loaded.sensors[1].sampler().class_name() == "StratifiedSampler"
-    for k in (1, 2):
-        for mode in ("smooth", "flat", "albedo"):
-            np.testing.assert_array_equal(loaded.render(k, mode=mode, spp=3), solution.render(k, mode=mode, spp=3))
+    with one_thread():
+        for k in (1, 2):
+            for mode in ("smooth", "flat", "albedo"):
+                np.testing.assert_array_equal(loaded.render(k, mode=mode, spp=3), solution.render(k, mode=mode, spp=3))
 
 
 def test_a_texture_that_cannot_be_kept_exactly_is_baked_with_a_warning(tmp_path):
