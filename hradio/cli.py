@@ -73,8 +73,7 @@ def _options(args) -> dict:
         if args.link_budget is not None or args.clustering != "auto":
             raise OptionError("--link-budget and --clustering apply to --method hierarchical")
         options["max_edge"] = args.max_edge
-        check_dense_options(max_edge=args.max_edge, rtol=args.rtol, max_iterations=1000, n_rays=4, seed=0,
-                            memory_limit=None)
+        check_dense_options(max_edge=args.max_edge, rtol=args.rtol)
         return options
     for key in ("eps", "min_area", "max_edge", "link_budget"):
         if getattr(args, key) is not None:

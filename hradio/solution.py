@@ -209,7 +209,7 @@ class Solution:
         if isinstance(sensor, bool) or not isinstance(sensor, (int, np.integer, mi.Sensor, UnsupportedSensor)):
             raise TypeError(f"sensor must be an index into the solution's sensors or a mitsuba Sensor, got "
                             f"{type(sensor).__name__} {sensor!r}")
-        check_choice(mode, {m: None for m in RENDER_MODES}, "render mode")
+        check_choice(mode, RENDER_MODES, "render mode")
         spp = checks.integer("spp", spp, low=1, hint=" (samples per pixel)")
         seed = checks.integer("seed", seed, low=0, high=2**32 - 1 - spp, hint=" (the first pass's sampler seed)")
         checks.boolean("progress", progress)

@@ -171,10 +171,11 @@ def jacobi(F, E, rho, *, rtol, max_iterations, callback=None, progress=False):
     return B, it, residuals, status
 
 
-def check_dense_options(*, max_edge, rtol, max_iterations, n_rays, seed, memory_limit) -> None:
+def check_dense_options(*, max_edge=None, rtol=1e-6, max_iterations=1000, n_rays=4, seed=0,
+                        memory_limit=None) -> None:
     """Every option of :func:`solve_dense` checked (:mod:`hradio.checks`) before the mesh is
-    built: a wrong type raises TypeError, a value out of range
-    :class:`~hradio.errors.OptionError`."""
+    built (the defaults are solve_dense's, so a caller may check only some): a wrong type raises
+    TypeError, a value out of range :class:`~hradio.errors.OptionError`."""
     from .options import MAX_RAYS, MAX_SEED
 
     checks.real("max_edge", max_edge, low=0.0, optional=True, hint=" (scene units)")
