@@ -148,6 +148,8 @@ def _render(args):
     check_output(args.output, (".exr",), "-o")
     if args.save_solution:
         check_output(args.save_solution, (".npz",), "--save-solution")
+    if args.spp is None:  # the mode's own default
+        args.spp = DEFAULT_SPP[args.mode]
     checks.integer("--spp", args.spp, low=1)
     checks.real("--exposure", args.exposure, hint=" (stops)")
     options = None if src.suffix == ".npz" else _options(args)

@@ -69,9 +69,9 @@ def test_gather_integrator_runs_through_mi_render_with_any_sensor():
 def test_unknown_modes_are_refused():
     scene = hradio.load_scene(SCENES / "occluder.xml")
     sol = hradio.solve(scene, eps=1e-3)
-    with pytest.raises(ValueError, match="mode must be one of"):
+    with pytest.raises(ValueError, match="unknown render mode 'photon'; choose one of"):
         sol.render(0, mode="photon")
-    with pytest.raises(ValueError, match="indirect must be one of"):
+    with pytest.raises(ValueError, match="unknown gather indirect light 'nope'"):
         sol.render(0, mode="gather", indirect="nope")
     with pytest.raises(ValueError, match="light_samples"):
         sol.render(0, mode="gather", light_samples=0)

@@ -240,7 +240,7 @@ class HierarchicalOptions:
         return dataclasses.asdict(self)
 
 
-def estimate(scene: Scene, *, eps: float = DEFAULT_EPS, clustering: bool | None = None) -> dict:
+def estimate(scene: Scene, *, eps: float | None = DEFAULT_EPS, clustering: bool | None = None) -> dict:
     """Rough a-priori size of a hierarchical solve: patches, links and peak memory [GiB].
 
     A model fitted to measured runs, not a bound: links ~ LINKS_PER_PATCH_AT_1E3 * patches *
@@ -248,7 +248,7 @@ def estimate(scene: Scene, *, eps: float = DEFAULT_EPS, clustering: bool | None 
     come first."""
     from .. import checks
 
-    checks.real("eps", eps, low=0.0)
+    eps = DEFAULT_EPS if eps is None else checks.real("eps", eps, low=0.0)
     k = int(patches_of(scene).n_patches)
     if clustering is None:
         clustering = k > CLUSTER_MIN_PATCHES
