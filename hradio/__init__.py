@@ -16,8 +16,8 @@ Public surface::
 from __future__ import annotations
 
 from .backend import ensure_variant
-from .errors import (BackendError, HradioError, HradioWarning, MemoryBudgetError, OptionError, OutputError,
-                     RunError, SceneError, SolutionFileError, UnsupportedError)
+from .errors import (BackendError, CheckpointError, HradioError, HradioWarning, MemoryBudgetError, OptionError,
+                     OutputError, RunError, SceneError, SolutionFileError, UnsupportedError)
 from .io import read_exr, write_exr, write_png
 from .scene import Scene, ShapeInfo
 from .solution import Solution, load_solution
@@ -43,8 +43,8 @@ def form_factor(receiver, source, **options) -> float:
 
 
 __all__ = [
-    "BackendError", "HradioError", "HradioWarning", "MemoryBudgetError", "OptionError", "OutputError",
-    "RunError", "SceneError", "SolutionFileError", "UnsupportedError",
+    "BackendError", "CheckpointError", "HradioError", "HradioWarning", "MemoryBudgetError", "OptionError",
+    "OutputError", "RunError", "SceneError", "SolutionFileError", "UnsupportedError",
     "SOLVE_METHODS", "Scene", "ShapeInfo", "Solution", "ensure_variant", "form_factor", "load_scene",
     "load_solution", "read_exr", "solve", "write_exr", "write_png", "__version__",
 ]

@@ -3,9 +3,9 @@
 Every error that reaches a user names the file, the object and the fix. One type per class of
 fault: the scene (:class:`SceneError`, :class:`UnsupportedError`), an option
 (:class:`OptionError`; a wrong *type* is Python's TypeError), an output path
-(:class:`OutputError`), a solution file (:class:`SolutionFileError`), memory
-(:class:`MemoryBudgetError`), the backend (:class:`BackendError`), and a failure during an accepted
-run (:class:`RunError`). The command line exits 2 for the input faults, 1 for a failed run. Nothing
+(:class:`OutputError`), a solution file (:class:`SolutionFileError`), a checkpoint
+(:class:`CheckpointError`), memory (:class:`MemoryBudgetError`), the backend
+(:class:`BackendError`), and a failure during an accepted run (:class:`RunError`). The command line exits 2 for the input faults, 1 for a failed run. Nothing
 here computes physics; it only names the ways input can be wrong.
 """
 
@@ -42,6 +42,11 @@ class OutputError(HradioError, ValueError):
 class SolutionFileError(HradioError, ValueError):
     """A file is not a readable hradio solution: truncated, corrupt, another format, or holding
     values no solve can produce (NaN radiosity, indices out of range)."""
+
+
+class CheckpointError(HradioError, ValueError):
+    """A checkpoint cannot be resumed: written for another scene or other options, or not a
+    readable hradio checkpoint (:mod:`hradio.solvers.checkpoint`)."""
 
 
 class RunError(HradioError, RuntimeError):

@@ -21,6 +21,11 @@ from .transfer import ClusterTransfer
 class Clustering(ClusterRefinement, ClusterTransfer, ClusterSampling):
     """Cluster tree + cluster links of one solve (see the module docstring)."""
 
+    #: What a checkpoint keeps (:mod:`hradio.solvers.checkpoint`), with ``rng``'s bit-generator
+    #: state; ``visibility`` is rebuilt and ``_geo`` is a cache of the links' geometry.
+    STATE = ("ct", "n_patches", "n_rays", "links", "_hidden", "_negligible", "_wake", "budget_limited",
+             "last_opened", "n_initial", "_sampling_cdf", "patch_cluster")
+
     def __init__(self, ct: ClusterTree, n_patches: int, visibility, n_rays: int, seed: int, *,
                  patch_weight: np.ndarray | None = None):
         """``patch_weight``: (n_patches,) sampling weight of each patch for the links' shadow
@@ -49,9 +54,29 @@ class Clustering(ClusterRefinement, ClusterTransfer, ClusterSampling):
         #: them out of the sweeps).
         self._wake = False
         self.n_initial = 1
+        #: cluster links opened by the last refine pass
+        self.last_opened = 0
         # the leaf cluster of each patch
         owner, kid = ct.children(np.arange(ct.n_clusters))
         is_patch = kid >= 0
         self.patch_cluster = np.empty(n_patches, dtype=np.int64)
         self.patch_cluster[kid[is_patch]] = owner[is_patch]
 
+
+    def state(self) -> dict:
+        """The clustering's state (``STATE`` and the random generator's), plain numpy."""
+        out = {name: getattr(self, name) for name in self.STATE}
+        out["rng"] = self.rng.bit_generator.state
+        return out
+
+    @classmethod
+    def restore(cls, state: dict, visibility) -> "Clustering":
+        """The clustering of :meth:`state`, tracing through ``visibility``; its random generator
+        goes on where the saved one stopped."""
+        cl = cls.__new__(cls)
+        for name in cls.STATE:
+            setattr(cl, name, state[name])
+        cl.visibility = visibility
+        cl.rng = np.random.default_rng()
+        cl.rng.bit_generator.state = state["rng"]
+        return cl

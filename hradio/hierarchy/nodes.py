@@ -53,6 +53,14 @@ class Hierarchy:
         The final gather's (leaf, link, weight) pairs (:func:`~hradio.hierarchy.final_gather.final_gather`).
     """
 
+    #: What a checkpoint keeps (:mod:`hradio.solvers.checkpoint`): everything later refinement,
+    #: sweeps and the final gather read. The rest is a cache rebuilt on demand (``plan`` and
+    #: ``plan_key`` by :func:`~hradio.hierarchy.gather.gather_plan`, ``_levels_*`` and
+    #: ``families`` by :meth:`levels`), the samplers (rebuilt from the scene and the seed) or
+    #: ``final_pairs`` (made only after the last round).
+    STATE = ("tree", "nodes", "exposure", "push_weight", "B", "Bx", "spread", "enclosed", "closure",
+             "n_final_rays", "closure_stats")
+
     def __init__(self, scene: Scene, exposure=None, enclosure=None, patches=None):
         self.scene = scene
         #: sampler of the nodes' enclosed fraction (``Exposure``; None: closure only capped)
@@ -78,6 +86,22 @@ class Hierarchy:
         self.plan = None
         #: the last furnace probe's figures (:func:`hradio.hierarchy.closure.set_closure`)
         self.closure_stats = {}
+
+    def state(self) -> dict:
+        """The node arrays a checkpoint keeps (``STATE``), plain numpy."""
+        return {name: getattr(self, name) for name in self.STATE}
+
+    @classmethod
+    def restore(cls, scene: Scene, state: dict, exposure=None, enclosure=None, patches=None) -> "Hierarchy":
+        """The hierarchy of :meth:`state` over ``scene``, with the samplers as in ``__init__``
+        and empty caches (nothing is traced or recomputed)."""
+        h = cls.__new__(cls)
+        h.scene, h.enclosure_sampler, h.exposure_sampler = scene, enclosure, exposure
+        h.patches = patches_of(scene) if patches is None else patches
+        h.final_pairs = h.plan_key = h.plan = None
+        for name in cls.STATE:
+            setattr(h, name, state[name])
+        return h
 
     def split_to(self, levels: np.ndarray) -> None:
         """Split every patch k uniformly down to ``levels[k]`` (the base mesh; one split per

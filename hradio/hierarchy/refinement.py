@@ -84,6 +84,20 @@ class Refinement:
         #: area of all patches [scene units^2] (the roots')
         self.total_area = float(h.nodes.areas[: h.patches.n_patches].sum())
 
+    #: What a checkpoint keeps (:mod:`hradio.solvers.checkpoint`) besides the hierarchy and the
+    #: clustering; the oracle, the visibility tester and the options are rebuilt.
+    STATE = ("links", "hidden", "passes", "budget_hit", "streams", "min_area", "total_power", "total_area",
+             "link_budget")
+
+    def state(self) -> dict:
+        """The refinement's own state (``STATE``), plain numpy (the links and hidden parts)."""
+        return {name: getattr(self, name) for name in self.STATE}
+
+    def restore(self, state: dict) -> None:
+        """Take back the fields of :meth:`state`."""
+        for name in self.STATE:
+            setattr(self, name, state[name])
+
     def n_all_links(self, settled=()) -> int:
         """Links held, as counted against the budget: element links (live, ``settled`` this
         round, and a share of the hidden ones) and cluster links."""

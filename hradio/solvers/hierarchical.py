@@ -20,11 +20,16 @@ Initial links join every pair of patches that face each other, or, with clusteri
 (:mod:`hradio.clusters`; Smits et al. 1994, Sillion 1995), the root cluster to itself. The
 options are :class:`hradio.solvers.options.HierarchicalOptions`; the statuses are those of
 :mod:`hradio.solvers.status`. Python loops run over refinement passes, sweeps and tree levels only.
+
+With ``checkpoint=FILE`` the whole state is written after every round and its sweeps, and
+``resume=True`` starts from it (:mod:`hradio.solvers.checkpoint`), ending bit for bit where an
+uninterrupted solve would.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import pathlib
 import time
 
 import numpy as np
@@ -38,6 +43,7 @@ from ..hierarchy.sweep import sweep
 from ..mesh import Elements, patches_of
 from ..refine import get_oracle
 from ..scene import Scene
+from . import checkpoint
 from .acceleration import Anderson
 from .options import CLUSTER_MIN_PATCHES, DEFAULT_EPS, MIN_AREA_FRACTION, HierarchicalOptions, estimate
 from .state import SolverState, relative_change
@@ -163,6 +169,52 @@ def _start(scene: Scene, options: HierarchicalOptions, link_budget: int, seconds
     return refinement, sampler, n_initial
 
 
+def _state(refinement: Refinement, sweeps: Sweeps, sampler, n_initial, rounds, status, max_final_pairs, seconds,
+           elapsed) -> dict:
+    """Everything a resumed solve needs after a round (:mod:`hradio.solvers.checkpoint`): plain
+    numpy and Python values, no drjit or Mitsuba object."""
+    cl = refinement.clustering
+    return {"hierarchy": refinement.h.state(), "refinement": refinement.state(),
+            "clustering": None if cl is None else cl.state(),
+            "sweeps": {"iterations": sweeps.iterations, "residuals": list(sweeps.residuals), "status": sweeps.status,
+                       "closure_stats": dict(sweeps.closure_stats)},
+            "rays_traced": refinement.visibility.rays_traced,
+            "sampler_rays_traced": None if sampler is None else sampler.rays_traced,
+            "n_initial": n_initial, "rounds": rounds, "status": status, "max_final_pairs": max_final_pairs,
+            "seconds": dict(seconds), "elapsed": elapsed}
+
+
+def _restore(scene: Scene, options: HierarchicalOptions, saved: dict, seconds: dict, progress_bar, callback):
+    """The solve of a checkpoint's ``saved`` state, as :func:`_start` and the rounds up to it
+    left it: the ray scene, the exposure sampler and the oracle rebuilt (their random streams
+    are indexed by link and node, so they hold no state but their ray counters)."""
+    from ..clusters import Clustering
+    from ..exposure import Exposure
+    from ..visibility import Visibility
+
+    visibility = Visibility(scene, seed=options.seed)
+    visibility.rays_traced = saved["rays_traced"]
+    sampler = None
+    if options.exposure or options.closure:
+        sampler = Exposure(scene, visibility, seed=options.seed)
+        sampler.rays_traced = saved["sampler_rays_traced"]
+    h = Hierarchy.restore(scene, saved["hierarchy"], sampler if options.exposure else None,
+                          sampler if options.closure else None)
+    cl = None if saved["clustering"] is None else Clustering.restore(saved["clustering"], visibility)
+    r = saved["refinement"]
+    refinement = Refinement(h, get_oracle(options.oracle), visibility, links=r["links"], clustering=cl,
+                            n_rays=options.n_rays, eps=options.eps, total_power=r["total_power"],
+                            min_area=r["min_area"], link_budget=r["link_budget"],
+                            max_refinements=options.max_refinements, streams=r["streams"], seconds=seconds,
+                            progress_bar=progress_bar)
+    refinement.restore(r)
+    sweeps = Sweeps(h, cl, options, seconds, callback)
+    for name, value in saved["sweeps"].items():
+        setattr(sweeps, name, value)
+    seconds.update(saved["seconds"])
+    return refinement, sampler, sweeps, saved["n_initial"], saved["rounds"], saved["status"]
+
+
 def solve_hierarchical(scene: Scene, *, callback=None, progress: bool = False, **options):
     """Hierarchical radiosity (Hanrahan et al. 1991) with refinement, multigridding, clustering
     and a final gather; see the module docstring for the algorithm.
@@ -195,15 +247,28 @@ def solve_hierarchical(scene: Scene, *, callback=None, progress: bool = False, *
     seconds = {"initial_links": 0.0, "refine": 0.0, "links": 0.0, "solve": 0.0, "final_gather": 0.0, "closure": 0.0}
     t_start = time.perf_counter()
     bar = tqdm(desc="hierarchical", disable=not progress, leave=False, unit="pass")
-    refinement, sampler, n_initial = _start(scene, opts, link_budget, seconds, bar)
+    saved = None
+    if opts.checkpoint is not None:
+        from ..io import check_output
+
+        check_output(opts.checkpoint, (pathlib.Path(opts.checkpoint).suffix.lower(),), "checkpoint")
+        if opts.resume:  # refused before anything is computed if it is another scene's
+            saved = checkpoint.read(opts.checkpoint, scene, opts)
+    if saved is None:
+        refinement, sampler, n_initial = _start(scene, opts, link_budget, seconds, bar)
+        sweeps = Sweeps(refinement.h, refinement.clustering, opts, seconds, callback)
+        rounds, status = 0, None
+        if getattr(oracle, "needs_radiosity", False):  # an oracle relative to the receivers' light
+            t0 = time.perf_counter()  # sees it from the initial links first, not only the emitters
+            sweeps.run(refinement.links, max(opts.rtol, INTERMEDIATE_RTOL))
+            seconds["solve"] += time.perf_counter() - t0
+    else:
+        refinement, sampler, sweeps, n_initial, rounds, status = _restore(scene, opts, saved, seconds, bar, callback)
+        max_final_pairs = saved["max_final_pairs"]
+        t_start -= saved["elapsed"]
     h = refinement.h
-    sweeps = Sweeps(h, refinement.clustering, opts, seconds, callback)
-    if getattr(oracle, "needs_radiosity", False):  # an oracle relative to the receivers' light
-        t0 = time.perf_counter()  # sees it from the initial links first, not only the emitters
-        sweeps.run(refinement.links, max(opts.rtol, INTERMEDIATE_RTOL))
-        seconds["solve"] += time.perf_counter() - t0
-    rounds = 0
-    while True:
+    last_write = time.perf_counter()
+    while status is None:
         # ---- refine with the current radiosity
         outcome = refinement.round()
         # a round that refined only a sliver of the links is the last one (SETTLED_SHARE)
@@ -222,18 +287,22 @@ def solve_hierarchical(scene: Scene, *, callback=None, progress: bool = False, *
         if not (final_round and opts.final_gather):
             ok = sweeps.run(refinement.links, opts.rtol if final_round else max(opts.rtol, INTERMEDIATE_RTOL))
         seconds["solve"] += time.perf_counter() - t0
-        if not ok:
+        if not ok:  # stopped in the sweeps: the last checkpoint stays the one to resume from
             status = sweeps.status
             break
         if refinement.budget_hit:
             status = "budget"
-            break
-        if not outcome.changed or settling:
+        elif not outcome.changed or settling:
             status = "converged"
-            break
-        if refinement.passes >= opts.max_refinements:
+        elif refinement.passes >= opts.max_refinements:
             status = "max_refinements"
-            break
+        # ---- the round's checkpoint: the whole state, after its sweeps
+        if opts.checkpoint is not None and (status is not None
+                                            or time.perf_counter() - last_write >= opts.checkpoint_seconds):
+            checkpoint.write(opts.checkpoint, _state(refinement, sweeps, sampler, n_initial, rounds, status,
+                                                     max_final_pairs, seconds, time.perf_counter() - t_start),
+                             scene, opts)
+            last_write = time.perf_counter()
     n_final_pairs = 0
     if opts.final_gather and status in ("converged", "budget", "max_refinements"):
         # ---- final gather, then the sweeps to rtol over it (or over the links alone, when it

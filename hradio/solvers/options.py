@@ -10,6 +10,7 @@ Memory in bytes, areas in scene units^2, ``eps`` a fraction of the scene's emitt
 from __future__ import annotations
 
 import dataclasses
+import os
 
 import numpy as np
 
@@ -138,6 +139,20 @@ class HierarchicalOptions:
     memory_limit : int, optional
         Bytes the links may use; default half the available memory, at most
         ``DEFAULT_MEMORY_LIMIT``.
+
+    Checkpoints
+    -----------
+    checkpoint : str or path, optional
+        File the whole refinement state is written to (atomically) after every refinement
+        round and its sweeps (:mod:`hradio.solvers.checkpoint`); None (default): none.
+    resume : bool
+        With ``checkpoint``: if the file exists, start from the state saved there (refused
+        with :class:`~hradio.errors.CheckpointError` if it was written for another scene or
+        other options); the solve then ends with the radiosity of an uninterrupted one bit for
+        bit. Default False: start from the beginning (and overwrite the file).
+    checkpoint_seconds : float
+        Write a round's checkpoint only when at least this many seconds have passed since the
+        last one (default 0: every round); the last round's is always written.
     """
 
     eps: float | None = None
@@ -157,6 +172,9 @@ class HierarchicalOptions:
     max_final_pairs: int | None = None
     link_budget: int | None = None
     memory_limit: int | None = None
+    checkpoint: str | None = None
+    resume: bool = False
+    checkpoint_seconds: float = 0.0
 
     def __post_init__(self):
         """Every field checked before anything is computed (:mod:`hradio.checks`): a wrong type
@@ -182,6 +200,12 @@ class HierarchicalOptions:
         checks.integer("max_final_pairs", self.max_final_pairs, low=0, optional=True)
         checks.integer("link_budget", self.link_budget, low=1, optional=True)
         checks.real("memory_limit", self.memory_limit, low=0.0, optional=True, hint=" (bytes)")
+        if self.checkpoint is not None and not isinstance(self.checkpoint, (str, os.PathLike)):
+            raise TypeError(f"checkpoint must be a path or None, got {type(self.checkpoint).__name__}")
+        checks.boolean("resume", self.resume)
+        if self.resume and self.checkpoint is None:
+            raise OptionError("resume=True needs checkpoint=FILE, the checkpoint to resume from")
+        checks.real("checkpoint_seconds", self.checkpoint_seconds, low=0.0, low_open=False, hint=" (seconds)")
 
     def memory(self) -> int:
         """The memory limit in bytes: ``memory_limit``, or half the available memory, at most
