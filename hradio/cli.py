@@ -2,7 +2,7 @@
 
     hradio render SCENE.xml -o OUT.exr [--method hierarchical|dense] [--max-edge L] [--eps E] [--min-area A]
                   [--sensor N|all] [--mode gather|smooth|flat|albedo] [--spp N] [--png] [--exposure S]
-                  [--save-solution SOL.npz]
+                  [--save-solution SOL.npz] [--checkpoint FILE [--resume]]
     hradio render SOL.npz -o OUT.exr ...      (re-render a saved solution, no solve)
     hradio info SCENE.xml
 
@@ -60,6 +60,10 @@ def _parser():
                    help="hierarchical: cluster the patches (default auto: on above 512 patches)")
     r.add_argument("--save-solution", default=None, help="also save the solution (.npz) to re-render later")
     r.add_argument("--rtol", type=float, default=1e-6, help="solver tolerance (default 1e-6)")
+    r.add_argument("--checkpoint", default=None,
+                   help="hierarchical: write the solve's state to FILE after every refinement round")
+    r.add_argument("--resume", action="store_true",
+                   help="with --checkpoint: continue from FILE if it exists (same scene and options)")
     r.add_argument("--quiet", action="store_true", help="no progress bars")
     i = sub.add_parser("info", help="describe how hradio imports a scene")
     i.add_argument("scene")
@@ -79,6 +83,8 @@ def _options(args) -> dict:
             raise OptionError("--eps and --min-area apply to --method hierarchical; use --max-edge")
         if args.link_budget is not None or args.clustering != "auto":
             raise OptionError("--link-budget and --clustering apply to --method hierarchical")
+        if args.checkpoint is not None or args.resume:
+            raise OptionError("--checkpoint and --resume apply to --method hierarchical")
         options["max_edge"] = args.max_edge
         check_dense_options(max_edge=args.max_edge, rtol=args.rtol)
         return options
@@ -87,6 +93,13 @@ def _options(args) -> dict:
             options[key] = getattr(args, key)
     if args.clustering != "auto":
         options["clustering"] = args.clustering == "on"
+    if args.resume and args.checkpoint is None:
+        raise OptionError("--resume needs --checkpoint FILE, the checkpoint to resume from")
+    if args.checkpoint is not None:
+        from hradio.io import check_output
+
+        check_output(args.checkpoint, (pathlib.Path(args.checkpoint).suffix.lower(),), "--checkpoint")
+        options["checkpoint"], options["resume"] = args.checkpoint, args.resume
     HierarchicalOptions(**options)
     return options
 
