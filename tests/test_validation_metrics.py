@@ -75,6 +75,20 @@ def test_smape_known_values():
         pytest.approx(1.0 / 3.0)
 
 
+def test_luminance_ratio_of_a_darker_image_over_unmasked_pixels():
+    b = _image(3)
+    mask = np.zeros(b.shape[:2], dtype=bool)
+    mask[:2] = True
+    a = 0.84 * b
+    a[:2] = 50.0  # masked pixels: must not count
+    m = metrics.image_metrics(a, b, emitter_mask=mask)
+    # Expected: a uniform scale s gives mean Y(s b) / mean Y(b) = s = 0.84 (luminance is linear),
+    # and an error |0.84 - 1| = 0.16 (module docstring).
+    assert m.luminance_ratio == pytest.approx(0.84, rel=1e-12)
+    assert m.luminance_error == pytest.approx(0.16, rel=1e-12)
+    assert {"luminance_ratio", "luminance_error"} <= set(m.summary())
+
+
 def test_element_metrics_hand_made_case():
     # Four grey elements; errors |a - b| / b = 0.1, 0.0, 0.5, 0.2 with areas 1, 1, 1, 7.
     reference = np.array([1.0, 2.0, 1.0, 5.0])[:, None] * np.ones(3)

@@ -29,6 +29,11 @@ its docstring:
   ``eps = 1e-2`` on the exposure-normalised images (so eps is 1 % of display white squared).
 - **SMAPE** (symmetric mean absolute percentage error): ``mean(2 |a - b| / (|a| + |b|))``, with
   0/0 counted as 0; range [0, 2].
+- **Mean luminance ratio**: ``mean(Y(a)) / mean(Y(b))`` over the unmasked pixels (the same pixels
+  as every other image metric), and the **luminance error** ``|ratio - 1|`` that a tolerance
+  bounds. Unlike CIEDE2000 it has a sign and averages the reference's per-pixel noise away (by
+  1/sqrt(pixels)), so it measures how much light reaches what the sensor sees: a solution that
+  loses the light coming through a small opening shows as a ratio below 1.
 - **Element error**: relative luminance error ``|Y(a) - Y(b)| / max(Y(b), f)`` per element, with
   f = 1 % of the reference's area-weighted mean luminance, summarised as the area-weighted mean
   and the area-weighted 95th percentile.
@@ -114,6 +119,10 @@ class ImageMetrics:
     delta_e_p95: float
     relmse: float
     smape: float
+    #: mean Y(image) / mean Y(reference) over the unmasked pixels.
+    luminance_ratio: float
+    #: |luminance_ratio - 1|.
+    luminance_error: float
     #: The white level both images were divided by [W/(m^2 sr)].
     white_level: float
     #: Fraction of pixels excluded (emitters and saturated).
@@ -129,7 +138,8 @@ class ImageMetrics:
 
 def image_metrics(image: np.ndarray, reference: np.ndarray, *,
                   emitter_mask: np.ndarray | None = None) -> ImageMetrics:
-    """CIEDE2000 (mean, median, p95), relMSE and SMAPE of ``image`` against ``reference``.
+    """CIEDE2000 (mean, median, p95), relMSE, SMAPE and the mean luminance ratio of ``image``
+    against ``reference``.
 
     Parameters
     ----------
@@ -162,12 +172,15 @@ def image_metrics(image: np.ndarray, reference: np.ndarray, *,
     delta_e = np.full(keep.shape, np.nan)
     delta_e[keep] = delta_e_2000(linear_srgb_to_lab(a[keep]), linear_srgb_to_lab(b[keep]))
     values = delta_e[keep]
+    ratio = float(luminance(a[keep]).mean() / luminance(b[keep]).mean())
     return ImageMetrics(
         delta_e_mean=float(values.mean()),
         delta_e_median=float(np.median(values)),
         delta_e_p95=float(np.percentile(values, 95)),
         relmse=relmse(a[keep], b[keep]),
         smape=smape(a[keep], b[keep]),
+        luminance_ratio=ratio,
+        luminance_error=abs(ratio - 1.0),
         white_level=white_level,
         masked_fraction=float(1.0 - keep.mean()),
         delta_e_map=delta_e,
