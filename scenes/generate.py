@@ -1,4 +1,5 @@
-"""Furnished closed rooms of a chosen triangle count, for scaling studies (clustering, solvers).
+"""Generated scenes: furnished closed rooms of a chosen triangle count, for scaling studies
+(clustering, solvers), and two rooms joined by a door gap, for indirect light (validation).
 
 ``generate_room(n_triangles, seed=..., path=DIR)`` writes ``DIR/room.xml`` (Mitsuba 3 scene XML)
 and ``DIR/meshes/*.ply`` (binary little-endian PLY written with numpy). The scene is the same kind
@@ -22,7 +23,22 @@ from ``numpy.random.default_rng(seed)``: the same seed gives byte-identical file
 
 There is no closed-form radiosity for these rooms; they exist to measure cost against size.
 
-Run: ``python scenes/generate.py --triangles 100000 -o /tmp/room100k [--seed 0]``.
+``generate_door_gap(path=DIR)`` writes ``DIR/door-gap.xml`` and its PLY meshes: two closed box
+rooms side by side, A at x in [0, 3] and B at x in [3.1, 6.1] (z in [0, 4], y in [0, 2.5] m),
+sharing one 10 cm thick wall pierced by a 5 cm wide slit from the floor to 20 cm below the
+ceiling (``GAP``): a door left ajar by 5 cm, without the door. The only light is a ceiling
+rectangle in room A, placed so that no straight line from it passes through the slit (every such
+line is steeper in z than the slit's 0.05 / 0.1 aspect allows, so it ends on a jamb): room B is
+lit only by light that has already bounced off room A's surfaces or the slit's jambs, and the
+perspective sensor in B, looking at the wall with the slit and the room's interior, sees light
+after two or more bounces. Every surface is a one-sided ``diffuse`` BSDF facing into the rooms
+(and the slit), the faces tessellated in cells of about ``DOOR_GAP_CELL``, a box stands in each
+room; about 3,000 triangles. No randomness: the files are identical on every run. It is the
+scene of issue 16 (hierarchical refinement relative to the scene's total power leaves a room that
+receives 1 % of it under-refined, hence too dark).
+
+Run: ``python scenes/generate.py --triangles 100000 -o /tmp/room100k [--seed 0]`` or
+``python scenes/generate.py --door-gap -o /tmp/door-gap``.
 """
 
 from __future__ import annotations
@@ -220,6 +236,37 @@ def _ply_shape(shape_id, filename, bsdf_id) -> str:
             f"    </shape>")
 
 
+def _scene_xml(comment: str, *, fov, origin: str, target: str, bsdfs, shapes) -> str:
+    """A Mitsuba 3 scene: the opening comment, a path integrator, a perspective sensor (320 x
+    240, box filter) looking from ``origin`` at ``target``, then the BSDFs and the shapes."""
+    return f"""<?xml version="1.0" encoding="utf-8"?>
+<!--
+{comment}
+-->
+<scene version="3.0.0">
+    <integrator type="path">
+        <integer name="max_depth" value="-1"/>
+    </integrator>
+    <sensor type="perspective">
+        <float name="fov" value="{fov}"/>
+        <transform name="to_world">
+            <lookat origin="{origin}" target="{target}" up="0, 1, 0"/>
+        </transform>
+        <sampler type="independent">
+            <integer name="sample_count" value="64"/>
+        </sampler>
+        <film type="hdrfilm">
+            <integer name="width" value="320"/>
+            <integer name="height" value="240"/>
+            <rfilter type="box"/>
+        </film>
+    </sensor>
+{chr(10).join(bsdfs)}
+{chr(10).join(shapes)}
+</scene>
+"""
+
+
 # ---------------------------------------------------------------- the room
 def _room_faces(size, budget: int):
     """The six inward-facing faces, ``budget`` triangles in all, each a grid of quads whose
@@ -258,7 +305,7 @@ def _light_quads(size):
     return [((x, H - LIGHT_DROP, z), hx, hz) for z in zs for x in xs]
 
 
-def _light_xml(k, centre, hx, hz) -> str:
+def _light_xml(k, centre, hx, hz, radiance=LIGHT_RADIANCE) -> str:
     # Mitsuba's rectangle is [-1, 1]^2 in local xy with normal +z; this matrix maps local x -> x
     # (scaled hx), local y -> z (scaled hz) and local z -> -y: the front faces down.
     cx, cy, cz = centre
@@ -266,7 +313,7 @@ def _light_xml(k, centre, hx, hz) -> str:
     return (f'    <shape type="rectangle" id="light_{k}">\n'
             f'        <transform name="to_world"><matrix value="{m}"/></transform>\n'
             f'        <ref id="light_bsdf"/>\n'
-            f'        <emitter type="area"><rgb name="radiance" value="{_rgb(LIGHT_RADIANCE)}"/></emitter>\n'
+            f'        <emitter type="area"><rgb name="radiance" value="{_rgb(radiance)}"/></emitter>\n'
             f"    </shape>")
 
 
@@ -378,51 +425,202 @@ def generate_room(n_triangles: int, *, seed: int = 0, path) -> Room:
     bsdfs += [f'    <bsdf type="diffuse" id="bsdf_material_{m}"><rgb name="reflectance" value="{_rgb(c)}"/></bsdf>'
               for m, c in enumerate(palette)]
     bsdfs.append('    <bsdf type="diffuse" id="light_bsdf"><rgb name="reflectance" value="0.8, 0.8, 0.8"/></bsdf>')
-    text = f"""<?xml version="1.0" encoding="utf-8"?>
-<!--
-  Generated furnished room for scaling studies: {total} triangles (target {n_triangles}), seed {seed}.
+    comment = f"""  Generated furnished room for scaling studies: {total} triangles (target {n_triangles}), seed {seed}.
   Written by scenes/generate.py (generate_room({n_triangles}, seed={seed})).
 
   A closed room [0, {W:g}] x [0, {H:g}] x [0, {D:g}] m (y up): floor, ceiling and four walls, one-sided
   diffuse, facing inward; {len(objects)} objects (boxes, UV spheres, cylinders) standing on the floor,
   one-sided diffuse facing outward, in {PALETTE_SIZE} materials (reflectance < 1); {len(lights)} rectangular
   area lights of radiance ({_rgb(LIGHT_RADIANCE)}) just below the ceiling, facing down (-y).
-  No closed-form radiosity: the scene exists to measure cost against size.
--->
-<scene version="3.0.0">
-    <integrator type="path">
-        <integer name="max_depth" value="-1"/>
-    </integrator>
-    <sensor type="perspective">
-        <float name="fov" value="65"/>
-        <transform name="to_world">
-            <lookat origin="{W / 2:g}, {0.8 * H:g}, 0.25" target="{W / 2:g}, 0.5, {0.6 * D:g}" up="0, 1, 0"/>
-        </transform>
-        <sampler type="independent">
-            <integer name="sample_count" value="64"/>
-        </sampler>
-        <film type="hdrfilm">
-            <integer name="width" value="320"/>
-            <integer name="height" value="240"/>
-            <rfilter type="box"/>
-        </film>
-    </sensor>
-{chr(10).join(bsdfs)}
-{chr(10).join(shapes_xml)}
-</scene>
-"""
+  No closed-form radiosity: the scene exists to measure cost against size."""
+    text = _scene_xml(comment, fov=65, origin=f"{W / 2:g}, {0.8 * H:g}, 0.25",
+                      target=f"{W / 2:g}, 0.5, {0.6 * D:g}", bsdfs=bsdfs, shapes=shapes_xml)
     xml.write_text(text)
     return Room(xml=xml, n_triangles=total, seed=seed, size=size, n_objects=len(objects),
                 n_lights=len(lights), shape_triangles=shape_triangles)
 
 
+# ---------------------------------------------------------------- two rooms and a door gap
+#: Room A's and room B's extents along x [m]; both span z in [0, DOOR_GAP_DEPTH] and y in
+#: [0, DOOR_GAP_HEIGHT]; the wall between them fills x in [ROOM_A_X[1], ROOM_B_X[0]].
+ROOM_A_X = (0.0, 3.0)
+ROOM_B_X = (3.1, 6.1)
+DOOR_GAP_DEPTH = 4.0
+DOOR_GAP_HEIGHT = 2.5
+#: The slit through the shared wall: z in [z0, z1], y in [0, top] [m]: 5 cm wide.
+GAP = {"z0": 0.6, "z1": 0.65, "top": 2.3}
+#: Room A's ceiling light: centre (x, z) and half extents (x, z) [m], radiance [W/(m^2 sr)].
+DOOR_GAP_LIGHT = {"centre": (1.5, 3.0), "half": (0.4, 0.4), "radiance": (30.0, 28.0, 24.0)}
+#: Target edge of the faces' tessellation cells [m].
+DOOR_GAP_CELL = 0.3
+#: Diffuse reflectances (every channel < 1).
+_DOOR_GAP_REFLECTANCE = {
+    "floor": (0.45, 0.36, 0.27), "ceiling": (0.80, 0.80, 0.78), "walls_a": (0.72, 0.70, 0.64),
+    "walls_b": (0.70, 0.72, 0.74), "gap": (0.72, 0.70, 0.64), "box_a": (0.25, 0.40, 0.60),
+    "box_b": (0.65, 0.30, 0.20),
+}
+#: Boxes standing on the floors: (x0, x1, z0, z1, height) [m].
+_DOOR_GAP_BOXES = {"box_a": (1.0, 2.0, 1.0, 1.6, 0.75), "box_b": (4.8, 5.6, 0.3, 1.1, 0.8)}
+
+
+@dataclasses.dataclass
+class DoorGap:
+    """What :func:`generate_door_gap` wrote."""
+
+    xml: pathlib.Path
+    n_triangles: int
+    #: (lo, hi) corners of room A and room B [m].
+    room_a: tuple
+    room_b: tuple
+    #: The slit: z in [z0, z1], y in [0, top], x through the wall [m].
+    gap: dict
+    #: Triangles per shape id, in XML order.
+    shape_triangles: dict
+
+
+def door_gap_portal() -> dict:
+    """The slit's opening into room B as a rectangle ``corner + s edge_u + t edge_v`` whose front
+    (``edge_u x edge_v`` = +x) faces room B: the portal that references of room B sample
+    towards (``validation.portal``)."""
+    return {"corner": [ROOM_B_X[0], 0.0, GAP["z0"]], "edge_u": [0.0, GAP["top"], 0.0],
+            "edge_v": [0.0, 0.0, GAP["z1"] - GAP["z0"]]}
+
+
+def _panel(corner, edge_u, edge_v, normal, cell=DOOR_GAP_CELL):
+    """Planar rectangle corner + s edge_u + t edge_v in cells of about ``cell``, wound so its
+    front faces ``normal``."""
+    nu = max(1, math.ceil(np.linalg.norm(edge_u) / cell - 1e-9))
+    nv = max(1, math.ceil(np.linalg.norm(edge_v) / cell - 1e-9))
+    v, f = _quad(np.asarray(corner, float), np.asarray(edge_u, float), np.asarray(edge_v, float), nu, nv)
+    centre = np.asarray(corner, float) + 0.5 * (np.asarray(edge_u) + np.asarray(edge_v))
+    return v, _orient(v, f, centre + np.asarray(normal, float), outward=False)
+
+
+def _box_room(x0, x1, skip_x):
+    """Floor, ceiling and the walls of a room x in [x0, x1] facing inward, without its wall at
+    x = ``skip_x`` (the shared wall, made with the slit): {name: (vertices, faces)}."""
+    D, H = DOOR_GAP_DEPTH, DOOR_GAP_HEIGHT
+    W = x1 - x0
+    e = np.eye(3)
+    parts = {
+        "floor": _panel((x0, 0, 0), W * e[0], D * e[2], e[1]),
+        "ceiling": _panel((x0, H, 0), W * e[0], D * e[2], -e[1]),
+        "wall_z0": _panel((x0, 0, 0), W * e[0], H * e[1], e[2]),
+        "wall_z1": _panel((x0, 0, D), W * e[0], H * e[1], -e[2]),
+    }
+    outer = x1 if skip_x == x0 else x0
+    parts["wall_outer"] = _panel((outer, 0, 0), D * e[2], H * e[1], e[0] if outer == x0 else -e[0])
+    return parts
+
+
+def _shared_wall_side(x, normal):
+    """One face of the shared wall at ``x`` with the slit cut out: two panels beside the slit
+    and the lintel above it, one mesh facing ``normal``."""
+    D, H = DOOR_GAP_DEPTH, DOOR_GAP_HEIGHT
+    z0, z1, top = GAP["z0"], GAP["z1"], GAP["top"]
+    e = np.eye(3)
+    return _merge([
+        _panel((x, 0, 0), z0 * e[2], H * e[1], normal),
+        _panel((x, 0, z1), (D - z1) * e[2], H * e[1], normal),
+        _panel((x, top, z0), (z1 - z0) * e[2], (H - top) * e[1], normal),
+    ])
+
+
+def _gap_faces():
+    """The slit's inside through the wall: its two jambs, its floor and its top, facing in."""
+    xa, xb = ROOM_A_X[1], ROOM_B_X[0]
+    z0, z1, top = GAP["z0"], GAP["z1"], GAP["top"]
+    e, t = np.eye(3), xb - xa
+    return _merge([
+        _panel((xa, 0, z0), t * e[0], top * e[1], e[2]),
+        _panel((xa, 0, z1), t * e[0], top * e[1], -e[2]),
+        _panel((xa, 0, z0), t * e[0], (z1 - z0) * e[2], e[1]),
+        _panel((xa, top, z0), t * e[0], (z1 - z0) * e[2], -e[1]),
+    ])
+
+
+def _floor_box(x0, x1, z0, z1, height):
+    """A box standing on the floor, its five visible faces facing outward."""
+    e = np.eye(3)
+    w, d = x1 - x0, z1 - z0
+    return _merge([
+        _panel((x0, height, z0), w * e[0], d * e[2], e[1]),
+        _panel((x0, 0, z0), w * e[0], height * e[1], -e[2]),
+        _panel((x0, 0, z1), w * e[0], height * e[1], e[2]),
+        _panel((x0, 0, z0), d * e[2], height * e[1], -e[0]),
+        _panel((x1, 0, z0), d * e[2], height * e[1], e[0]),
+    ])
+
+
+def generate_door_gap(*, path) -> DoorGap:
+    """Write the two rooms joined by a 5 cm door gap (see the module docstring).
+
+    ``path`` is the output directory (created; the scene is ``path/door-gap.xml``, meshes in
+    ``path/meshes``) or the XML file itself when it ends in ``.xml``. Returns a :class:`DoorGap`.
+    """
+    path = pathlib.Path(path)
+    xml = path if path.suffix == ".xml" else path / "door-gap.xml"
+    mesh_dir = xml.parent / "meshes"
+    mesh_dir.mkdir(parents=True, exist_ok=True)
+    (ax0, ax1), (bx0, bx1) = ROOM_A_X, ROOM_B_X
+    D, H = DOOR_GAP_DEPTH, DOOR_GAP_HEIGHT
+    meshes = {}  # shape id -> (vertices, faces, bsdf id)
+    for room, (x0, x1), shared in (("a", ROOM_A_X, ax1), ("b", ROOM_B_X, bx0)):
+        for name, (v, f) in _box_room(x0, x1, shared).items():  # five faces per room
+            kind = name if name in ("floor", "ceiling") else f"walls_{room}"
+            meshes[f"{room}_{name}"] = (v, f, f"bsdf_{kind}")
+    meshes["a_wall_shared"] = (*_shared_wall_side(ax1, (-1, 0, 0)), "bsdf_walls_a")
+    meshes["b_wall_shared"] = (*_shared_wall_side(bx0, (1, 0, 0)), "bsdf_walls_b")
+    meshes["gap"] = (*_gap_faces(), "bsdf_gap")
+    for name, box in _DOOR_GAP_BOXES.items():
+        meshes[name] = (*_floor_box(*box), f"bsdf_{name}")
+
+    shape_triangles, shapes_xml = {}, []
+    for name, (v, f, bsdf) in meshes.items():
+        write_ply(mesh_dir / f"{name}.ply", v, f, f"door-gap {name} (scenes/generate.py)")
+        shapes_xml.append(_ply_shape(name, f"{name}.ply", bsdf))
+        shape_triangles[name] = len(f)
+    (lx, lz), (hx, hz) = DOOR_GAP_LIGHT["centre"], DOOR_GAP_LIGHT["half"]
+    shapes_xml.append(_light_xml(0, (lx, H - LIGHT_DROP, lz), hx, hz,
+                                 radiance=DOOR_GAP_LIGHT["radiance"]))
+    shape_triangles["light_0"] = 2
+    total = sum(shape_triangles.values())
+    bsdfs = [f'    <bsdf type="diffuse" id="bsdf_{k}"><rgb name="reflectance" value="{_rgb(c)}"/></bsdf>'
+             for k, c in _DOOR_GAP_REFLECTANCE.items()]
+    bsdfs.append('    <bsdf type="diffuse" id="light_bsdf"><rgb name="reflectance" value="0.8, 0.8, 0.8"/></bsdf>')
+    z0, z1, top = GAP["z0"], GAP["z1"], GAP["top"]
+    comment = f"""  Two rooms joined by a door gap: {total} triangles. Written by scenes/generate.py
+  (generate_door_gap); no randomness.
+
+  Room A x in [{ax0:g}, {ax1:g}], room B x in [{bx0:g}, {bx1:g}], both z in [0, {D:g}], y in [0, {H:g}] m (y up),
+  closed boxes sharing the wall x in [{ax1:g}, {bx0:g}], which a slit z in [{z0:g}, {z1:g}], y in [0, {top:g}]
+  ({100 * (z1 - z0):g} cm wide, from the floor to {100 * (H - top):g} cm below the ceiling) pierces. One
+  rectangular area light, radiance ({_rgb(DOOR_GAP_LIGHT["radiance"])}), on room A's ceiling facing
+  down, centred at x = {lx:g}, z = {lz:g}: every line from it through the slit's room-A opening ends on
+  a jamb, so room B receives only light that has bounced at least once (off room A or the jambs),
+  and the sensor in room B sees it after two or more bounces. Every surface is one-sided diffuse,
+  facing into the rooms; no closed-form radiosity (issue 16's scene for indirect light)."""
+    text = _scene_xml(comment, fov=75, origin=f"{bx1 - 0.25:g}, 1.7, {D - 0.3:g}",
+                      target=f"{bx0:g}, 0.8, 1.0", bsdfs=bsdfs, shapes=shapes_xml)
+    xml.write_text(text)
+    return DoorGap(xml=xml, n_triangles=total, room_a=((ax0, 0.0, 0.0), (ax1, H, D)),
+                   room_b=((bx0, 0.0, 0.0), (bx1, H, D)), gap=dict(GAP, x0=ax1, x1=bx0),
+                   shape_triangles=shape_triangles)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--triangles", type=float, required=True, help="target triangle count (e.g. 1e6)")
+    scene = ap.add_mutually_exclusive_group(required=True)
+    scene.add_argument("--triangles", type=float, help="furnished room: target triangle count (e.g. 1e6)")
+    scene.add_argument("--door-gap", action="store_true", help="two rooms joined by a 5 cm door gap")
     ap.add_argument("-o", "--output", required=True, help="output directory (or .xml file)")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
+    if args.door_gap:
+        gap = generate_door_gap(path=args.output)
+        print(f"wrote {gap.xml}: {gap.n_triangles} triangles in {time.perf_counter() - t0:.2f} s")
+        return
     room = generate_room(int(args.triangles), seed=args.seed, path=args.output)
     print(f"wrote {room.xml}: {room.n_triangles} triangles (target {int(args.triangles)}), "
           f"{room.n_objects} objects, {room.n_lights} lights, seed {room.seed}, "
