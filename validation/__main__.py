@@ -2,7 +2,8 @@
 
 ``python -m validation run [--suite quick|full] [--case NAME ...] [--method dense|hierarchical] [--clustering on|off] -o DIR``
     Run the cases, write DIR/metrics.json and DIR/index.html (images beside it); the exit status
-    is 1 if any case is outside its tolerances or failed to run.
+    is 1 if any case is outside its tolerances or failed to run (a case whose scene is absent is
+    skipped, with a message naming the missing file, and does not count as a failure).
 ``python -m validation references [--suite quick|full] [--case NAME ...]``
     Recompute the cached Mitsuba references of the cases (image, and per-element where the case
     has one) and overwrite the cache entries.
@@ -33,6 +34,8 @@ def _print_results(results) -> None:
     print(f"{'case':28} {'verdict':8} {'metric':18} {'value':>10} {'limit':>10}")
     for r in results:
         verdict = "pass" if r.passed else "FAIL"
+        if r.skipped:
+            print(f"{r.case.name:28} {'skip':8} {r.skipped}")
         if r.error:
             print(f"{r.case.name:28} {verdict:8} error: {r.error.strip().splitlines()[-1]}")
         for name, c in r.checks.items():
@@ -101,8 +104,8 @@ def main(argv=None) -> int:
         from .runner import regenerate_references
 
         for case in _select(args.suite, args.case):
-            regenerate_references(case, progress=progress)
-            print(f"{case.name}: references written")
+            skipped = regenerate_references(case, progress=progress)
+            print(skipped or f"{case.name}: references written")
         return 0
 
     from .sweep import DEFAULT_METHODS, DEFAULT_MODES, DEFAULT_SPPS, format_table, run_sweep

@@ -20,7 +20,9 @@ checks some of these metrics (see :mod:`validation.metrics` for their definition
     (``face_averages``).
 
 Scene paths are relative to the repository root (``../shared/...`` reaches the third-party scenes
-beside it, read in place).
+beside it, read in place). A case with ``build`` set loads a scene made from its ``scene`` into a
+cache (generated or converted: :mod:`validation.scenes`). A case whose scene (or source) is absent
+is skipped, with a message naming the missing file, not failed.
 """
 
 from __future__ import annotations
@@ -45,15 +47,22 @@ class Case:
     """One validation case (see the module docstring)."""
 
     name: str
-    #: Scene file, relative to the repository root.
+    #: Scene file, relative to the repository root (with ``build``: the file it is built from).
     scene: str
     description: str
+    #: How the loaded scene is made from ``scene`` (:data:`validation.scenes.BUILDERS`): None
+    #: loads ``scene`` itself; ``"mitsuba06"`` converts it, ``"door-gap"`` generates it.
+    build: str | None = None
     #: Index of the scene's sensor to render through.
     sensor: int = 0
     #: (width, height) replacing the sensor's film size; None keeps the scene's own.
     resolution: tuple[int, int] | None = None
     #: Samples per pixel of the Mitsuba reference image.
     reference_spp: int = 1024
+    #: ``{"corner", "edge_u", "edge_v"}``: render the reference with the portal path tracer
+    #: (:mod:`validation.portal`) sampling towards that rectangle, where the light enters the
+    #: view through a small opening; None: Mitsuba's ``path``.
+    reference_portal: dict | None = None
     #: Seed of the reference (image and elements).
     seed: int = 0
     #: Rays per element for Mitsuba's per-element radiosity (a square number); 0 = none.
@@ -79,6 +88,9 @@ class Case:
     #: False where the emitters are the scene (the furnace): their displayed radiance
     #: B / pi = (E + rho H) / pi is then the solved quantity, in both hradio and Mitsuba.
     mask_emitters: bool = True
+    #: Names (fnmatch patterns) of shapes whose directly seen pixels the image metrics exclude,
+    #: as they do emitters: surfaces that show another quantity than the one the case measures.
+    mask_shapes: tuple = ()
     #: Exact radiosity of every element [W/m^2] (RGB), where the physics gives one.
     expected_radiosity: tuple[float, float, float] | None = None
     #: Published area-weighted face averages of the radiosity [W/m^2]: floor, ceiling, sides.
@@ -87,8 +99,26 @@ class Case:
     tolerances: dict = dataclasses.field(default_factory=dict)
 
     @property
-    def scene_path(self) -> Path:
+    def source_path(self) -> Path:
+        """The file the case needs: its scene, or what its scene is built from."""
         return (REPO_ROOT / self.scene).resolve()
+
+    @property
+    def scene_path(self) -> Path:
+        """The Mitsuba 3 file hradio loads (for a built scene: in the cache, maybe not yet made)."""
+        if self.build is None:
+            return self.source_path
+        from .scenes import built_path
+
+        return built_path(self.build, self.source_path)
+
+    def missing(self) -> str | None:
+        """Why the case cannot run here (its scene or source is absent), or None."""
+        if self.source_path.is_file():
+            return None
+        where = (" (third-party scenes are read in place from ../shared/scenes beside the "
+                 "repository)" if self.scene.startswith("../shared/") else "")
+        return f"case {self.name!r} skipped: its scene {self.scene} ({self.source_path}) is absent{where}."
 
 
 # ------------------------------------------------------------------------------- reasons
@@ -227,6 +257,54 @@ def _modern_hall(name, *, resolution, spp, eps, quick):
     )
 
 
+def _door_gap(name, *, resolution, spp, noise, luminance_noise, quick):
+    """``noise``: mean CIEDE2000 between two reference seeds at ``spp`` (measured, see the
+    tolerance's reason); ``luminance_noise``: how far their mean luminances differ."""
+    half = noise / 2**0.5
+    from .scenes import load_script
+
+    return Case(
+        name=name,
+        scene="scenes/generate.py",
+        build="door-gap",
+        description="Two closed rooms joined by a 5 cm slit in their shared wall (scenes/generate.py "
+                    "--door-gap): the only light is in room A, the sensor in room B sees light "
+                    "that has bounced two or more times. Pixels that see into the slit or through "
+                    "it into room A are masked: they show room A's light field, ~80x brighter "
+                    "than room B. The reference is the portal path tracer (validation/portal.py; "
+                    "Mitsuba's path leaves a CIEDE2000 of ~14 between two seeds at 4096 spp "
+                    "here). hradio's default solver is known to leave room B too dark (issue 16)."
+                    + (" Quick variant." if quick else ""),
+        resolution=resolution,
+        reference_spp=spp,
+        reference_portal=load_script("generate.py").door_gap_portal(),
+        mask_shapes=("gap", "a_*", "box_a"),
+        tolerances={
+            "luminance_error": Tolerance(0.02, (
+                "issue 16's target: room B's mean luminance is the light that comes through the "
+                "gap, all of it indirect and smooth, so a solution that conserves and transports "
+                "energy gets it to within its discretisation error averaged over the view (the "
+                "Cornell box's wall averages are within 0.5 % at max_edge 70, cornell-box case); "
+                "the reference's image mean averages its per-pixel noise down by 1/sqrt(pixels): "
+                f"two seeds differ by {luminance_noise} (measured); 2 % is about what a viewer "
+                "notices as 'darker'")),
+            "delta_e_mean": Tolerance(round(1.5 + half, 1), (
+                "1.5, issue 16's target for hradio's own error (the smooth indirect light of room "
+                "B, below about one just-noticeable difference), plus the reference's own noise "
+                f"({noise:.2f} mean CIEDE2000 between two seeds at {spp} spp, {noise_source(quick)}; "
+                f"~{half:.2f} against the converged image), added as a bound since the two errors "
+                "are independent")),
+        },
+    )
+
+
+def noise_source(quick: bool) -> str:
+    """Where the door-gap cases' reference noise figure comes from."""
+    return ("measured" if quick else
+            "from 1.81 measured at 8192 spp scaled by 1/sqrt(8): the portal tracer's noise falls as "
+            "1/sqrt(spp), 2.39 at 4096 and 1.30 at 16384 spp on the 32 x 24 film")
+
+
 #: Every case, by name.
 CASES = {case.name: case for case in (
     _furnace("furnace-box", resolution=(128, 128), spp=1024, max_edge=0.125, quick=False),
@@ -243,6 +321,12 @@ CASES = {case.name: case for case in (
     # 286 s solve; 2.75 at 1e-3, budget-bound before the closure)
     _modern_hall("modern-hall", resolution=(320, 180), spp=1024, eps=1e-5, quick=False),
     _modern_hall("modern-hall-quick", resolution=(96, 54), spp=256, eps=1e-2, quick=True),
+    # reference noise: two seeds of the portal tracer at the case's spp (quick, measured) or at
+    # 8192 spp scaled to 65536 (full); ~1 min (quick) and ~11 min (full) on 2 cores
+    _door_gap("door-gap", resolution=(64, 48), spp=65536, noise=1.81 / 8**0.5,
+              luminance_noise="0.09 % at 8192 spp", quick=False),
+    _door_gap("door-gap-quick", resolution=(32, 24), spp=16384, noise=1.30,
+              luminance_noise="0.29 %", quick=True),
 )}
 
 #: Quick variants left out of the quick suite, with the reason (measured).
@@ -250,6 +334,11 @@ NOT_IN_QUICK_SUITE = {
     "modern-hall-quick": "the hall's 57k patches take minutes to solve even clustered at eps 1e-2 "
                          "on 2 cores (335 s at eps 1e-3, measured), over the quick suite's 2-3 "
                          "minute budget. Run it with --case modern-hall-quick.",
+    "door-gap-quick": "hradio's default solver fails it today (issue 16): room B comes out 2.19x too "
+                      "bright (luminance ratio 2.194, mean CIEDE2000 19.7 against 2.4; 7,493 leaves, "
+                      "18 s solve, clustered; the dense solver at one element per triangle gives "
+                      "1.204 and 4.1, measured), and its reference takes ~1 min on 2 cores. Run it "
+                      "with --case door-gap-quick.",
 }
 
 #: Suite name -> case names.

@@ -141,7 +141,8 @@ def _pass_seed(seed: int, index: int) -> int:
 
 
 def reference(scene, sensor: int = 0, *, spp: int, seed: int = 0, cache: bool = True,
-              write_cache: bool | None = None, progress: bool = True) -> np.ndarray:
+              write_cache: bool | None = None, progress: bool = True,
+              portal: dict | None = None) -> np.ndarray:
     """Mitsuba path-traced image of ``scene`` through its sensor ``sensor``.
 
     Parameters
@@ -157,6 +158,10 @@ def reference(scene, sensor: int = 0, *, spp: int, seed: int = 0, cache: bool = 
         Read the on-disk cache (:func:`cache_dir`) when it has this image.
     write_cache : bool, optional
         Write the result to the cache; default: same as ``cache``.
+    portal : dict, optional
+        ``{"corner", "edge_u", "edge_v"[, "alpha"]}``: render with the portal path tracer
+        (:mod:`validation.portal`, the same unbiased estimate, far less noise where the light
+        comes through that opening) instead of ``path``. Part of the cache key.
 
     Returns
     -------
@@ -168,14 +173,21 @@ def reference(scene, sensor: int = 0, *, spp: int, seed: int = 0, cache: bool = 
     if spp < 1:
         raise ValueError(f"reference: spp must be >= 1, got {spp}.")
     sensor_object = scene_sensor(scene, sensor)
+    from .portal import cache_key
+
     key = _key("image", scene.content_hash(), sensor, sensor_description(sensor_object), spp,
-               seed, mi.__version__)
+               seed, mi.__version__, *(() if portal is None else ("portal", cache_key(portal))))
     path = cache_dir() / f"image-{key}.npz"
     if cache:
         data = _load(path)
         if data is not None:
             return data["image"]
     mi_scene = mitsuba_scene(scene)
+    integrator = None
+    if portal is not None:
+        from .portal import portal_integrator
+
+        integrator = portal_integrator(**portal)
     width, height = (int(v) for v in sensor_object.film().crop_size())
     pass_spp = max(1, min(MAX_PASS_SPP, MAX_PASS_SAMPLES // (width * height), spp))
     counts = [pass_spp] * (spp // pass_spp) + ([spp % pass_spp] if spp % pass_spp else [])
@@ -184,7 +196,7 @@ def reference(scene, sensor: int = 0, *, spp: int, seed: int = 0, cache: bool = 
     with tqdm(total=spp, desc=label, unit="spp", disable=not progress, leave=False) as bar:
         for index, count in enumerate(counts):
             image = mi.render(mi_scene, sensor=sensor_object, spp=count,
-                              seed=_pass_seed(seed, index))
+                              seed=_pass_seed(seed, index), integrator=integrator)
             total += count * np.array(image, dtype=np.float64)[..., :3]
             bar.update(count)
     result = (total / spp).astype(np.float32)
@@ -193,15 +205,21 @@ def reference(scene, sensor: int = 0, *, spp: int, seed: int = 0, cache: bool = 
     return result
 
 
-def emitter_mask(scene, sensor: int = 0, *, subsamples: int = 4) -> np.ndarray:
-    """(H, W) bool: True where the sensor's pixel filter can reach a directly visible emitter.
+def emitter_mask(scene, sensor: int = 0, *, subsamples: int = 4, emitters: bool = True,
+                 shapes: tuple = ()) -> np.ndarray:
+    """(H, W) bool: True where the sensor's pixel filter can reach a directly visible emitter,
+    or one of the ``shapes``.
 
-    ``subsamples`` x ``subsamples`` primary rays per pixel are traced; a sub-sample is emissive
+    ``subsamples`` x ``subsamples`` primary rays per pixel are traced; a sub-sample is masked
     when the surface it hits has a non-zero emitted radiance towards the sensor (so the back of
-    a one-sided area emitter is not). A pixel is then masked when any pixel within the filter's
-    reach is: ``ceil(radius + 0.5) - 1`` pixels along each axis (0 for a box filter of radius
-    0.5, 1 for the tent, 2 for Mitsuba's default Gaussian of radius 2).
+    a one-sided area emitter is not; only if ``emitters``) or is a shape whose name matches one
+    of the ``shapes`` patterns (``fnmatch``, e.g. ``"a_*"``: the surfaces a case leaves out of its
+    metrics). A pixel is then masked when any pixel within the filter's reach is:
+    ``ceil(radius + 0.5) - 1`` pixels along each axis (0 for a box filter of radius 0.5, 1 for
+    the tent, 2 for Mitsuba's default Gaussian of radius 2).
     """
+    import fnmatch
+
     import drjit as dr
     import mitsuba as mi
 
@@ -217,10 +235,15 @@ def emitter_mask(scene, sensor: int = 0, *, subsamples: int = 4) -> np.ndarray:
     fy = ((ys + (js + 0.5) / k) / height).ravel().astype(np.float32)
     ray, _ = sensor_object.sample_ray(0.0, 0.5, mi.Point2f(fx, fy), mi.Point2f(0.5, 0.5))
     si = mi_scene.ray_intersect(ray)
-    emitted = si.emitter(mi_scene).eval(si, si.is_valid())
-    dr.eval(emitted)
-    emissive = (np.array(emitted) > 0).any(axis=0)  # Color3f -> (3, n)
-    hit = emissive.reshape(height, k, width, k).any(axis=(1, 3))
+    masked = dr.zeros(mi.Bool, fx.size)
+    if emitters:
+        emitted = si.emitter(mi_scene).eval(si, si.is_valid())
+        masked |= dr.any(emitted > 0)
+    for shape in mi_scene.shapes():  # the scene's shapes, not its rays
+        if any(fnmatch.fnmatchcase(shape.id(), pattern) for pattern in shapes):
+            masked |= si.is_valid() & (si.shape == mi.ShapePtr(shape))
+    dr.eval(masked)
+    hit = np.array(masked).reshape(height, k, width, k).any(axis=(1, 3))
     reach = max(0, math.ceil(film.rfilter().radius() + 0.5) - 1)
     mask = hit.copy()
     padded = np.pad(hit, reach)

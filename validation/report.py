@@ -71,6 +71,7 @@ def result_record(result) -> dict:
     case = result.case
     return json_safe({
         "name": case.name, "scene": case.scene, "passed": result.passed,
+        "skipped": result.skipped,
         "resolution": case.resolution, "reference_spp": case.reference_spp,
         "element_samples": case.element_samples,
         "solve_options": result.solve_options or case.solve_options,
@@ -94,14 +95,21 @@ def _format(value) -> str:
     return html.escape(str(value))
 
 
+def _verdict(result) -> str:
+    return "skip" if result.skipped else "pass" if result.passed else "fail"
+
+
 def _case_html(result) -> str:
     e = html.escape
     case = result.case
-    verdict = "pass" if result.passed else "fail"
+    verdict = _verdict(result)
     parts = [f'<section><h2 class="{verdict}">{e(case.name)}: {verdict.upper()}</h2>',
              f"<p>{e(case.description)}</p>",
              f"<p>Scene <code>{e(case.scene)}</code>, reference {case.reference_spp} spp, "
              f"hradio options <code>{e(json.dumps(result.solve_options or case.solve_options))}</code>.</p>"]
+    if result.skipped:
+        parts.append(f"<p class='skip'>{e(result.skipped)}</p></section>")
+        return "\n".join(parts)
     if result.error:
         parts.append(f"<pre class='fail'>{e(result.error)}</pre>")
     if result.images:
@@ -129,7 +137,7 @@ def _case_html(result) -> str:
 _STYLE = """body{font-family:sans-serif;margin:2em;max-width:80em}
 table{border-collapse:collapse;margin:0.5em 0}td,th{border:1px solid #ccc;padding:0.2em 0.5em;
 text-align:left;vertical-align:top}.pass{color:#060}tr.pass{background:#e8f6e8}
-.fail{color:#a00}tr.fail{background:#fbe3e3}.images{display:flex;flex-wrap:wrap;gap:1em}
+.fail{color:#a00}tr.fail{background:#fbe3e3}.skip{color:#666}.images{display:flex;flex-wrap:wrap;gap:1em}
 figure{margin:0}img{max-height:22em;image-rendering:pixelated}pre{white-space:pre-wrap;
 font-size:85%;background:#f6f6f6;padding:0.5em;max-height:20em;overflow:auto}"""
 
@@ -138,8 +146,8 @@ def write_index_html(path, results) -> None:
     """``index.html``: a summary table, then one section per case (images next to it)."""
     e = html.escape
     summary = "".join(
-        f"<tr class='{'pass' if r.passed else 'fail'}'><td><a href='#{e(r.case.name)}'>"
-        f"{e(r.case.name)}</a></td><td>{'pass' if r.passed else 'FAIL'}</td>"
+        f"<tr class='{_verdict(r)}'><td><a href='#{e(r.case.name)}'>"
+        f"{e(r.case.name)}</a></td><td>{_verdict(r).upper()}</td>"
         f"<td>{_format(r.metrics.get('delta_e_mean'))}</td>"
         f"<td>{_format(r.metrics.get('delta_e_p95'))}</td>"
         f"<td>{_format(r.metrics.get('relmse'))}</td>"

@@ -43,6 +43,9 @@ class CaseResult:
     error: str | None = None
     #: The ``hradio.solve`` options the case ran with (method overrides applied).
     solve_options: dict = dataclasses.field(default_factory=dict)
+    #: Why the case did not run (its scene is absent here), or None: a skipped case is not a
+    #: failure.
+    skipped: str | None = None
 
     @property
     def passed(self) -> bool:
@@ -50,15 +53,16 @@ class CaseResult:
 
 
 def load_case_scene(case: Case):
-    """``hradio.load_scene`` of the case's scene with its film override applied."""
+    """``hradio.load_scene`` of the case's scene with its film override applied; a built scene
+    (``case.build``) is generated or converted into the cache first when it is not there."""
     import hradio
 
     from .references import scene_sensor, set_film_size
+    from .scenes import build_scene
 
-    path = case.scene_path
-    if not path.is_file():
-        raise FileNotFoundError(f"case {case.name!r}: scene file {path} does not exist "
-                                f"(the case names {case.scene!r}, relative to the repository root).")
+    if case.missing():
+        raise FileNotFoundError(case.missing())
+    path = case.source_path if case.build is None else build_scene(case.build, case.source_path)
     with warnings.catch_warnings():
         # The lossy mappings are kept in scene.warnings (and shown in the report).
         warnings.simplefilter("ignore", hradio.HradioWarning)
@@ -151,7 +155,9 @@ def run_case(case: Case, output_dir, *, method: str | None = None, progress: boo
     from . import report
     from .references import element_reference, emitter_mask, reference
 
-    result = CaseResult(case=case)
+    result = CaseResult(case=case, skipped=case.missing())
+    if result.skipped:
+        return result
     output_dir = Path(output_dir)
     try:
         import hradio
@@ -178,11 +184,12 @@ def run_case(case: Case, output_dir, *, method: str | None = None, progress: boo
 
         clock = time.perf_counter()
         ref = reference(scene, case.sensor, spp=case.reference_spp, seed=case.seed,
-                        progress=progress)
+                        progress=progress, portal=case.reference_portal)
         result.timings["reference"] = time.perf_counter() - clock
 
         clock = time.perf_counter()
-        mask = emitter_mask(scene, case.sensor) if case.mask_emitters else None
+        mask = emitter_mask(scene, case.sensor, emitters=case.mask_emitters,
+                            shapes=case.mask_shapes)
         image_result = m.image_metrics(image, ref, emitter_mask=mask)
         result.metrics.update(image_result.summary())
         if case.gather_spp:
@@ -258,17 +265,21 @@ def run_suite(cases, output_dir, *, method: str | None = None, progress: bool = 
     return results
 
 
-def regenerate_references(case: Case, *, progress: bool = True) -> None:
+def regenerate_references(case: Case, *, progress: bool = True) -> str | None:
     """Recompute and overwrite the cached references of ``case`` (image; per-element too when
-    the case has ``element_samples``, which needs hradio's elements, so it solves first)."""
+    the case has ``element_samples``, which needs hradio's elements, so it solves first).
+    Returns None, or the reason it skipped the case (its scene is absent)."""
     from .references import element_reference, reference
 
+    if case.missing():
+        return case.missing()
     scene = load_case_scene(case)
     reference(scene, case.sensor, spp=case.reference_spp, seed=case.seed, cache=False,
-              write_cache=True, progress=progress)
+              write_cache=True, progress=progress, portal=case.reference_portal)
     if case.element_samples:
         import hradio
 
         solution = hradio.solve(scene, **solve_options(case))
         element_reference(scene, solution, samples=case.element_samples, seed=case.seed,
                           cache=False, write_cache=True, progress=progress)
+    return None

@@ -90,8 +90,8 @@ def run_sweep(case: Case, output_dir, *, max_edges=None, eps_values=None, spps=D
     # The reference must be much quieter than the best sweep point it judges.
     reference_spp = reference_spp or max(4 * case.reference_spp, 8 * max(spps))
     truth = reference(scene, case.sensor, spp=reference_spp, seed=REFERENCE_SEED,
-                      progress=progress)
-    mask = emitter_mask(scene, case.sensor)
+                      progress=progress, portal=case.reference_portal)
+    mask = emitter_mask(scene, case.sensor, emitters=case.mask_emitters, shapes=case.mask_shapes)
 
     hradio_rows = []
     for method in methods:  # a handful of solver settings each
