@@ -305,6 +305,37 @@ def noise_source(quick: bool) -> str:
             "1/sqrt(spp), 2.39 at 4096 and 1.30 at 16384 spp on the 32 x 24 film")
 
 
+def _interior(name, *, scene, build, resolution, spp, smooth, gather, description):
+    """A third-party interior from ../shared/scenes (converted from Mitsuba 0.6 when ``build``),
+    at hradio's default solver settings, against Mitsuba's path tracer of the same mapped scene."""
+    noise = 0.26 * (1024 / spp) ** 0.5
+    reference_noise = (f"the reference's noise at {spp} spp is ~{noise:.2f} where the light is "
+                       f"direct (0.26 at 1024 spp on the Cornell box, mitsuba-notes.md, as "
+                       f"1/sqrt(spp)) and larger in the rooms' indirectly lit corners")
+    tolerances = {
+        "delta_e_mean": Tolerance(smooth, (
+            f"issue 16's target for a real interior: one element per input triangle or coarser "
+            f"cannot follow every contact shadow and light pool, so a mean of {smooth} CIEDE2000 "
+            f"is 'same picture, visibly different in places'; " + reference_noise)),
+        "luminance_error": Tolerance(0.02, (
+            "issue 16's target: the image mean is the light the solution carries to what the "
+            "sensor sees; a solver that conserves energy and transports it between the right "
+            "surfaces is off only by its discretisation averaged over the view (the Cornell "
+            "box's wall averages are within 0.5 % at max_edge 70), and the reference's mean "
+            "noise is ~1/sqrt(pixels) of its per-pixel noise; 2 % is about what a viewer "
+            "notices as 'darker'")),
+    }
+    if gather:
+        tolerances["gather_delta_e_mean"] = Tolerance(gather, (
+            "issue 16's target with the per-pixel final gather: the direct light, most of the "
+            "image's contrast, comes from shadow rays per pixel and only the indirect from the "
+            f"solution, so the error left is the indirect light's; {gather} is about one "
+            "just-noticeable difference; " + reference_noise))
+    return Case(name=name, scene=scene, build=build, description=description,
+                resolution=resolution, reference_spp=spp, non_diffuse="albedo",
+                tolerances=tolerances)
+
+
 #: Every case, by name.
 CASES = {case.name: case for case in (
     _furnace("furnace-box", resolution=(128, 128), spp=1024, max_edge=0.125, quick=False),
@@ -327,6 +358,26 @@ CASES = {case.name: case for case in (
               luminance_noise="0.09 % at 8192 spp", quick=False),
     _door_gap("door-gap-quick", resolution=(32, 24), spp=16384, noise=1.30,
               luminance_noise="0.29 %", quick=True),
+    _interior("bathroom", scene="../shared/scenes/bathroom/scene.xml", build="mitsuba06",
+              resolution=(128, 128), spp=4096, smooth=2.0, gather=1.0,
+              description="Contemporary Bathroom (Mareck, CC0), Mitsuba 0.6 converted by "
+                          "scenes/convert_mitsuba06.py (three meshes and the rug's texture "
+                          "missing from the snapshot: shapes dropped, rug grey 0.5), ~367k "
+                          "triangles, one area light; plastics, conductors and the bulb glass "
+                          "mapped with non_diffuse='albedo' (glass removed, masks opaque)."),
+    _interior("living-room-2", scene="../shared/scenes/living-room-2/scene.xml",
+              build="mitsuba06", resolution=(160, 90), spp=4096, smooth=2.0, gather=1.0,
+              description="The White Room (Jay-Artist, CC BY 3.0), Mitsuba 0.6 converted by "
+                          "scenes/convert_mitsuba06.py (the radiator's Mesh130 missing: dropped), "
+                          "~396k triangles, four area lights; plastics, conductors and "
+                          "dielectrics (window, glasses) mapped with non_diffuse='albedo' "
+                          "(dielectrics removed, masks opaque)."),
+    _interior("staircase", scene="../shared/scenes/staircase/scene.xml", build=None,
+              resolution=(90, 160), spp=4096, smooth=3.0, gather=None,
+              description="The Wooden Staircase (Wig42, CC BY 3.0), Mitsuba 3 as it is in "
+                          "../shared, 262,663 triangles, one ceiling light; its walls facing "
+                          "away from the light are lit only indirectly. Rough plastic, conductors "
+                          "and the glass mapped with non_diffuse='albedo'."),
 )}
 
 #: Quick variants left out of the quick suite, with the reason (measured).
