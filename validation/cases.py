@@ -273,7 +273,8 @@ def _door_gap(name, *, resolution, spp, noise, luminance_noise, quick):
                     "it into room A are masked: they show room A's light field, ~80x brighter "
                     "than room B. The reference is the portal path tracer (validation/portal.py; "
                     "Mitsuba's path leaves a CIEDE2000 of ~14 between two seeds at 4096 spp "
-                    "here). hradio's default solver is known to leave room B too dark (issue 16)."
+                    "here). Issue 16 found a door-gap room 16 % too dark; on this scene today's default "
+                    "solver makes room B 2.2x too bright (measured; see NOT_IN_QUICK_SUITE)."
                     + (" Quick variant." if quick else ""),
         resolution=resolution,
         reference_spp=spp,
