@@ -4,7 +4,8 @@
 every measured metric, each tolerance's verdict, hradio's stats and the wall-clock seconds of
 each step; :func:`run_suite` runs several and writes ``metrics.json`` and ``index.html``
 (:mod:`validation.report`). A case that raises is recorded as failed with its error message, and
-the others still run.
+the others still run; a case whose scene is absent here (no ``../shared``) is returned skipped,
+``CaseResult.skipped`` naming the missing file, which is not a failure.
 """
 
 from __future__ import annotations
