@@ -103,15 +103,24 @@ def test_resume_a_clustered_generated_room(tmp_path, monkeypatch):
     _same(resumed, sol)
 
 
-def test_resume_after_sigkill(cornell, tmp_path):
+@pytest.mark.parametrize("which", ["cornell", "room"])
+def test_resume_after_sigkill(which, cornell, tmp_path):
     """A child process solving with a checkpoint is killed (SIGKILL) once the first checkpoint
-    is on disk; the solve resumed from it here ends bit for bit where an uninterrupted one does."""
-    scene, reference = cornell
+    is on disk; the solve resumed from it here ends bit for bit where an uninterrupted one does:
+    on the Cornell box and on a clustered generated room."""
+    if which == "cornell":
+        xml, options = SCENES / "cornell-box.xml", CORNELL
+        scene, reference = cornell
+    else:
+        scene = _generated_room(tmp_path)
+        xml, options = scene.source, ROOM
+        reference = hradio.solve(scene, **options)
     path = tmp_path / "killed.ckpt"
     # the callback only slows the sweeps down (it returns False), so the kill lands mid-solve
-    code = ("import sys, time, hradio\n"
-            f"scene = hradio.load_scene({str(SCENES / 'cornell-box.xml')!r})\n"
-            f"hradio.solve(scene, checkpoint={str(path)!r}, callback=lambda state: time.sleep(0.1), **{CORNELL!r})\n")
+    code = ("import sys, time, warnings, hradio\n"
+            "warnings.simplefilter('ignore')\n"
+            f"scene = hradio.load_scene({str(xml)!r})\n"
+            f"hradio.solve(scene, checkpoint={str(path)!r}, callback=lambda state: time.sleep(0.1), **{options!r})\n")
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     child = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
                              stderr=subprocess.PIPE)
@@ -131,7 +140,7 @@ def test_resume_after_sigkill(cornell, tmp_path):
     assert child.returncode == -signal.SIGKILL
     rounds, status = _rounds(path)
     assert status is None  # killed while refinement went on
-    _same(hradio.solve(scene, checkpoint=str(path), resume=True, **CORNELL), reference)
+    _same(hradio.solve(scene, checkpoint=str(path), resume=True, **options), reference)
 
 
 def test_a_checkpoint_of_another_scene_or_options_is_refused(furnace_scene, cube_floor_scene, tmp_path):
