@@ -306,13 +306,14 @@ def noise_source(quick: bool) -> str:
             "1/sqrt(spp), 2.39 at 4096 and 1.30 at 16384 spp on the 32 x 24 film")
 
 
-def _interior(name, *, scene, build, resolution, spp, smooth, gather, description):
+def _interior(name, *, scene, build, resolution, spp, smooth, gather, noise, description):
     """A third-party interior from ../shared/scenes (converted from Mitsuba 0.6 when ``build``),
-    at hradio's default solver settings, against Mitsuba's path tracer of the same mapped scene."""
-    noise = 0.26 * (1024 / spp) ** 0.5
-    reference_noise = (f"the reference's noise at {spp} spp is ~{noise:.2f} where the light is "
-                       f"direct (0.26 at 1024 spp on the Cornell box, mitsuba-notes.md, as "
-                       f"1/sqrt(spp)) and larger in the rooms' indirectly lit corners")
+    at hradio's default solver settings, against Mitsuba's path tracer of the same mapped scene.
+    ``noise``: mean CIEDE2000 between two reference seeds at 4096 spp (measured)."""
+    against = noise * (4096 / spp) ** 0.5 / 2**0.5
+    reference_noise = (f"the reference's own noise: two seeds at 4096 spp differ by {noise} mean "
+                       f"CIEDE2000 (measured), i.e. ~{against:.2f} against the converged image at "
+                       f"{spp} spp (as 1/sqrt(spp)), a third of the tightest limit or less")
     tolerances = {
         "delta_e_mean": Tolerance(smooth, (
             f"issue 16's target for a real interior: one element per input triangle or coarser "
@@ -322,9 +323,10 @@ def _interior(name, *, scene, build, resolution, spp, smooth, gather, descriptio
             "issue 16's target: the image mean is the light the solution carries to what the "
             "sensor sees; a solver that conserves energy and transports it between the right "
             "surfaces is off only by its discretisation averaged over the view (the Cornell "
-            "box's wall averages are within 0.5 % at max_edge 70), and the reference's mean "
-            "noise is ~1/sqrt(pixels) of its per-pixel noise; 2 % is about what a viewer "
-            "notices as 'darker'")),
+            "box's wall averages are within 0.5 % at max_edge 70); the reference's image mean "
+            "averages its noise away (two seeds at 4096 spp differ by < 0.1 % on the bathroom, "
+            "living room and staircase, measured); 2 % is about what a viewer notices as "
+            "'darker'")),
     }
     if gather:
         tolerances["gather_delta_e_mean"] = Tolerance(gather, (
@@ -360,21 +362,22 @@ CASES = {case.name: case for case in (
     _door_gap("door-gap-quick", resolution=(32, 24), spp=16384, noise=1.30,
               luminance_noise="0.29 %", quick=True),
     _interior("bathroom", scene="../shared/scenes/bathroom/scene.xml", build="mitsuba06",
-              resolution=(128, 128), spp=4096, smooth=2.0, gather=1.0,
+              resolution=(128, 128), spp=4096, smooth=2.0, gather=1.0, noise=0.48,
               description="Contemporary Bathroom (Mareck, CC0), Mitsuba 0.6 converted by "
                           "scenes/convert_mitsuba06.py (three meshes and the rug's texture "
                           "missing from the snapshot: shapes dropped, rug grey 0.5), ~367k "
                           "triangles, one area light; plastics, conductors and the bulb glass "
                           "mapped with non_diffuse='albedo' (glass removed, masks opaque)."),
     _interior("living-room-2", scene="../shared/scenes/living-room-2/scene.xml",
-              build="mitsuba06", resolution=(160, 90), spp=4096, smooth=2.0, gather=1.0,
+              build="mitsuba06", resolution=(160, 90), spp=16384, smooth=2.0, gather=1.0,
+              noise=1.09,
               description="The White Room (Jay-Artist, CC BY 3.0), Mitsuba 0.6 converted by "
                           "scenes/convert_mitsuba06.py (the radiator's Mesh130 missing: dropped), "
                           "~396k triangles, four area lights; plastics, conductors and "
                           "dielectrics (window, glasses) mapped with non_diffuse='albedo' "
                           "(dielectrics removed, masks opaque)."),
     _interior("staircase", scene="../shared/scenes/staircase/scene.xml", build=None,
-              resolution=(90, 160), spp=4096, smooth=3.0, gather=None,
+              resolution=(90, 160), spp=4096, smooth=3.0, gather=None, noise=0.47,
               description="The Wooden Staircase (Wig42, CC BY 3.0), Mitsuba 3 as it is in "
                           "../shared, 262,663 triangles, one ceiling light; its walls facing "
                           "away from the light are lit only indirectly. Rough plastic, conductors "
