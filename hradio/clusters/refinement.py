@@ -153,9 +153,9 @@ class ClusterRefinement:
             fan = np.where(self_link, fan**2, fan)
             priority = np.where(open_, np.where(admissible, err, np.inf), -1.0)
             order = np.argsort(-priority, kind="stable")
-            allowed = order[np.cumsum(fan[order]) <= max(max_new, 0)]
+            chosen = order[np.cumsum(fan[order]) <= max(max_new, 0)]
             keep_open = np.zeros_like(open_)
-            keep_open[allowed] = True
+            keep_open[chosen] = True
             self.budget_limited = bool((open_ & ~keep_open).any())
             open_ &= keep_open
         left = ~open_ & negligible  # kept, and carrying nothing: they wait like hidden links

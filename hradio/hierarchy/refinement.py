@@ -158,7 +158,8 @@ class Refinement:
         t1 = time.perf_counter()
         er, es, cl_changed = cl.refine(h.nodes, h.B, h.nodes.reflectance.max(axis=1), Bx=h.Bx, eps=self.eps,
                                        total_power=self.total_power, max_new=self.link_budget - self.n_all_links(settled),
-                                       spread=h.spread, min_area=self.min_area, allowed_error=self._allowed_error)
+                                       spread=h.spread, min_area=self.min_area,
+                                       allowed_error=self._allowed_error if self.oracle.receiver_relative else None)
         self.budget_hit |= cl.budget_limited
         if er.size:
             new = self._evaluate(er, es)

@@ -4,7 +4,8 @@
 ``oracle(links, node_area, node_reflectance, radiosity, spread, eps=, total_power=, can_split=,
 n_rays=, total_area=)`` and returns ``(refine, split_receiver)`` boolean arrays over the links,
 leaving each link's error (in W, comparable with ``eps * total_power``) in ``last_error``; its
-``default_eps`` is the solver's default ``eps``. ``bf``: :class:`hradio.refine.hanrahan1991.BFOracle`
+``default_eps`` is the solver's default ``eps``; ``receiver_relative`` says whether its
+``allowed_error`` depends on the receiver. ``bf``: :class:`hradio.refine.hanrahan1991.BFOracle`
 (errors against the scene's emitted power); ``relative``:
 :class:`hradio.refine.relative.RelativeOracle` (against each receiver's radiosity). Register new
 ones with :func:`register_oracle`.

@@ -67,6 +67,9 @@ class BFOracle:
     name = "bf"
     #: default ``eps``: a fraction of the scene's total emitted power
     default_eps = 1.7e-5
+    #: the allowed error is the same for every receiver (the cluster refinement then needs no
+    #: receiver radiosity)
+    receiver_relative = False
 
     def allowed_error(self, receiver_radiosity, receiver_area, *, eps, total_power, **_):
         """The power error [W] a link may make: eps P, whatever its receiver."""

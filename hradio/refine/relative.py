@@ -43,6 +43,8 @@ class RelativeOracle:
     #: the receivers' light from them rather than the emission alone (which is 0 on every
     #: receiver that does not emit, and would leave every threshold at the floor)
     needs_radiosity = True
+    #: the allowed error depends on each receiver's radiosity and area
+    receiver_relative = True
 
     def allowed_error(self, receiver_radiosity, receiver_area, *, eps, total_power, total_area, **_):
         """The power error [W] a link may make: eps max(B_r, B_floor) A_r."""
