@@ -146,6 +146,14 @@ def _count(n: float) -> str:
     return f"{float(f'{n:.2g}'):,.0f}"
 
 
+#: Defaults of `hradio illuminance`'s solve options, filled in when it solves; with a saved
+#: solution (:func:`_check_saved_solve`) only the options given on the command line count.
+ILLUMINANCE_DEFAULTS = {"method": "hierarchical", "rtol": 1e-6, "windows": "remove", "non_diffuse": "albedo"}
+#: Of those, the ones :meth:`hradio.Solution.save` does not record (they shape the scene, not the
+#: solve): a saved solution cannot say whether it was made with them.
+UNRECORDED_OPTIONS = ("windows", "non_diffuse")
+
+
 def _illuminance_parser(sub) -> None:
     """`hradio illuminance`: irradiance and lux on a work-plane grid (hradio.illuminance)."""
     e = sub.add_parser("illuminance", help="irradiance (W/m^2) and illuminance (lux) on a work-plane grid, to CSV")
@@ -163,16 +171,40 @@ def _illuminance_parser(sub) -> None:
     e.add_argument("--samples", type=int, default=None, help="light samples and cosine rays per point (default 256)")
     e.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     e.add_argument("--solution", default=None,
-                   help="solution .npz: reused if it exists (solved from SCENE), else the solve is saved there")
-    e.add_argument("--method", default="hierarchical", choices=("hierarchical", "dense"), help="solver")
+                   help="solution .npz: reused if it exists (solved from SCENE; a solve option given that the "
+                        "file was not solved with is refused), else the solve is saved there")
+    e.add_argument("--method", choices=("hierarchical", "dense"), help="solver (default hierarchical)")
     e.add_argument("--eps", type=float, default=None, help="hierarchical refinement threshold (see render)")
     e.add_argument("--max-edge", type=float, default=None, help="longest element edge (see render)")
-    e.add_argument("--rtol", type=float, default=1e-6, help="solver tolerance (default 1e-6)")
+    e.add_argument("--rtol", type=float, help=f"solver tolerance (default {ILLUMINANCE_DEFAULTS['rtol']})")
     e.add_argument("--quiet", action="store_true", help="print nothing but errors")
     _add_import_arguments(e)
-    # a work plane is no sensor's view: its solve keeps every surface alike (importance none)
+    # a work plane is no sensor's view: its solve keeps every surface alike (importance none);
+    # the options a saved solve is checked against default to None, so that given ones are known
     e.set_defaults(min_area=None, link_budget=None, memory_budget=None, clustering="auto", checkpoint=None,
-                   resume=False, importance="none")
+                   resume=False, importance="none", **dict.fromkeys(ILLUMINANCE_DEFAULTS))
+
+
+def _check_saved_solve(args, solution, saved) -> None:
+    """Refuse the solve options of ``hradio illuminance`` given with a saved ``--solution`` that
+    it was not solved with (``--method`` against the solution's method, ``--eps``, ``--max-edge``
+    and ``--rtol`` against its options), and the import options it does not record: none is
+    silently ignored."""
+    from hradio.errors import OptionError
+
+    fix = f"drop it, or give another --solution file (or remove {saved}) to solve again with it"
+    for key in ("method", "eps", "max_edge", "rtol", *UNRECORDED_OPTIONS):
+        given = getattr(args, key)
+        if given is None:
+            continue
+        flag = f"--{key.replace('_', '-')}"
+        if key in UNRECORDED_OPTIONS:
+            raise OptionError(f"{flag} {given}: --solution {saved} is a saved solve, which does not record the "
+                              f"{flag} it was imported with; {fix}")
+        stored = solution.method if key == "method" else solution.options.get(key)
+        if given != stored:
+            was = f"without {flag}" if stored is None else f"with {flag} {stored}"
+            raise OptionError(f"{flag} {given}: --solution {saved} was solved {was}; {fix}")
 
 
 def _illuminance(args):
@@ -193,7 +225,11 @@ def _illuminance(args):
         if solution.scene.source != str(source):
             raise OptionError(f"--solution {saved} was solved from {solution.scene.source}, not {source}; "
                               "give another file, or remove it to solve again")
+        _check_saved_solve(args, solution, saved)
     else:
+        for key, value in ILLUMINANCE_DEFAULTS.items():
+            if getattr(args, key) is None:
+                setattr(args, key, value)
         if saved is not None:
             check_output(saved, (".npz",), "--solution")
         options = _options(args)
