@@ -320,3 +320,34 @@ def test_unclustered_start_that_cannot_fit_is_refused_before_it_is_built(monkeyp
     monkeypatch.setattr(hierarchical, "initial_links", reached)
     with pytest.raises(hradio.MemoryBudgetError, match=r"2000 patches start from up to 4e\+06 links, about 1.94 GiB"):
         hradio.solve(scene, clustering=False, memory_budget="1GiB")
+
+
+def test_pull_transpose_is_the_adjoint_of_the_exposed_pull():
+    """pull_transpose is the transpose of the pull's exposed mean Bx (hradio.hierarchy.pushpull):
+    <pull(x), y> over all nodes equals <x, pull_transpose(y)> over the leaves, for any leaf
+    values x and node weights y (an identity of linear maps, exact but for rounding; limit
+    1e-12 relative), on an unevenly split tree whose exposure has buried leaves and one wholly
+    buried family (its parent takes the area mean B, here 0, and passes nothing down)."""
+    from hradio.hierarchy import Hierarchy
+    from hradio.hierarchy.pushpull import pull, pull_transpose
+
+    from builders import array_scene
+
+    corners = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    scene = array_scene(corners + np.arange(6.0)[:, None, None] * [0.0, 0.0, 1.0], 0.5, 0.0)  # 6 stacked triangles
+    h = Hierarchy(scene)
+    h.split(np.arange(h.tree.n_nodes))
+    h.split(h.tree.first_child[[0, 3]][:, None] + np.arange(3))  # three children each of two roots
+    h.split(h.tree.first_child[h.tree.first_child[0]] + np.arange(2))  # and two grandchildren of root 0
+    rng = np.random.default_rng(11)
+    n, leaf = h.tree.n_nodes, h.tree.first_child < 0
+    h.exposure = np.where(rng.random(n) < 0.2, 0.0, rng.random(n))
+    h.exposure[h.tree.first_child[5] + np.arange(4)] = 0.0  # root 5's children: all buried
+    assert h.tree.level.max() == 3
+    x = np.where(leaf[:, None], rng.random((n, 3)), 0.0)
+    y = rng.random((n, 3))
+    _, Bx = pull(h, np.zeros((n, 3)), x.copy(), spread=False)
+    back = np.stack([pull_transpose(h, y[:, c].copy()) for c in range(3)], axis=1)
+    forward = (Bx * y).sum(axis=0)
+    np.testing.assert_allclose((x * back)[leaf].sum(axis=0), forward, rtol=1e-12)
+    assert (back[leaf] != y[leaf]).any()  # the inner nodes' weights reached the leaves

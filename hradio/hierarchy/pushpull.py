@@ -14,6 +14,18 @@ import numpy as np
 from .nodes import Hierarchy
 
 
+def exposed_areas(h: Hierarchy) -> np.ndarray:
+    """Per node (n_nodes,), the exposed area sum A e of its leaves [scene units^2] (a leaf's
+    own A e), summed up the tree, the deepest parents first: the weights of the exposed mean
+    (:func:`pull`) and of its transpose (:func:`pull_transpose`)."""
+    h.levels()  # (re)builds h.families
+    W = np.where(h.tree.first_child < 0, h.nodes.areas * h.exposure, 0.0)
+    for up, kids in reversed(h.families):
+        if up.size:
+            W[up] = W[kids].sum(axis=1)
+    return W
+
+
 def push(h: Hierarchy, H):
     """Push in place: every node adds its share of what its ancestors gathered; returns H."""
     t = h.tree
@@ -26,20 +38,15 @@ def pull(h: Hierarchy, B, Bx, *, spread=True):
     """Fill the inner nodes of (B, Bx) (n_nodes, 3), whose leaf rows are set, from their
     leaves: the area mean and the exposed mean; with ``spread`` also set each node's
     ``spread`` (max - min of its exposed leaves' Bx). Returns (B, Bx)."""
-    t = h.tree
-    h.levels()
-    leaf = t.first_child < 0
-    e = h.exposure
-    seen = leaf & (e > 0)  # the spread of what a source shows: its exposed leaves
+    seen = (h.tree.first_child < 0) & (h.exposure > 0)  # the spread of what a source shows: its exposed leaves
     lo = np.where(seen[:, None], Bx, np.inf)
     hi = np.where(seen[:, None], Bx, -np.inf)
     A = h.nodes.areas
-    W = np.where(leaf, A * e, 0.0)  # exposed area of each node's leaves
+    W = exposed_areas(h)
     for up, kids in reversed(h.families):  # pull: the deepest parents first
         if not up.size:
             continue
         Ak, Wk = A[kids][..., None], W[kids]
-        W[up] = Wk.sum(axis=1)
         B[up] = (Ak * B[kids]).sum(axis=1) / np.where(A[up] > 0, A[up], 1.0)[:, None]
         Wu = W[up][:, None]
         Bx[up] = np.where(Wu > 0, (Wk[..., None] * Bx[kids]).sum(axis=1) / np.where(Wu > 0, Wu, 1.0), B[up])
@@ -66,13 +73,8 @@ def pull_transpose(h: Hierarchy, G):
     node's G passes down to its children in their share of its exposed area A e, the top
     first, so that a leaf's G is the derivative of sum_n G_n Bx_n by its own Bx (nodes with no
     exposed leaf pass nothing on). Returns G."""
-    t = h.tree
-    h.levels()
-    W = np.where(t.first_child < 0, h.nodes.areas * h.exposure, 0.0)
-    for up, kids in reversed(h.families):  # exposed areas, the deepest parents first
-        if up.size:
-            W[up] = W[kids].sum(axis=1)
-    for up, kids in h.families:  # then down, the top first
+    W = exposed_areas(h)
+    for up, kids in h.families:  # down, the top first
         if up.size:
             Wu = W[up][:, None]
             G[kids] += G[up, None] * np.where(Wu > 0, W[kids] / np.where(Wu > 0, Wu, 1.0), 0.0)
