@@ -9,7 +9,8 @@ then rotated, scaled and moved at random. The reference is that module's double 
 in 20-digit mpmath arithmetic (checked there on Howell's C-14 and C-16).
 
 For each kind and band the table gives the max and median relative error of the near-pair
-methods ``adaptive`` (the receiver quadrature alone, the default before the fix) and
+methods ``adaptive`` (the receiver quadrature alone, the default before the fix; since the
+cleanup branch its receiver is split under the source's edges first) and
 ``contour_or_adaptive`` (the default: the contour integral, the adaptive quadrature only where
 its estimate misses the tolerance), both measured in this run, and the time per pair of each
 (best of 2 warmed-up calls of ``triangle_form_factors`` on the band's pairs) with their ratio.

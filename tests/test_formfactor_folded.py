@@ -12,10 +12,13 @@ Radiation Heat Transfer Configuration Factors", 3rd ed., C-14 and C-16), recipro
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
 from folded_pairs import contour_reference, folded_pairs, random_rotations
+from hradio.errors import HradioWarning
 from hradio.formfactor import triangle_form_factors
 from hradio.formfactor.kernels import NEAR_RTOL
 
@@ -41,12 +44,21 @@ def test_the_reference_reproduces_howell_c14_and_c16():
 
 @pytest.mark.parametrize("kind", ["edge", "partial", "vertex", "gap"])
 def test_folded_pairs_match_the_extended_precision_reference(kind):
+    """The default near method (contour_or_adaptive) meets NEAR_RTOL on folded pairs, silently;
+    near_method="adaptive" warns, and its receiver split under the source's edges keeps it
+    within 1e-3 of the reference (measured on these 16 pairs: at most 3.4e-4 relative; 2.7e-2
+    before the split, tests/folded_pairs.py's reference, benchmarks/RESULTS.md "cleanup")."""
     rng = np.random.default_rng(["edge", "partial", "vertex", "gap"].index(kind) + 20)
     receivers, sources = folded_pairs(rng, len(ANGLES), kind, ANGLES)
-    f = triangle_form_factors(receivers, sources)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", HradioWarning)  # the default does not warn
+        f = triangle_form_factors(receivers, sources)
     expected = np.array([contour_reference(r, s) for r, s in zip(receivers, sources)])  # 20-digit contour integral
     # the near pairs' target (NEAR_RTOL, 1e-5 relative): before the fix, off by 1e-3 to 5e-2
     assert np.all(np.abs(f - expected) <= NEAR_RTOL * expected + ABSOLUTE), (f, expected)
+    with pytest.warns(HradioWarning, match="near_method='adaptive'.*contour_or_adaptive"):
+        adaptive = triangle_form_factors(receivers, sources, near_method="adaptive")
+    assert np.all(np.abs(adaptive - expected) <= 1e-3 * expected), (adaptive, expected)
 
 
 def test_reciprocity_of_folded_pairs():
@@ -105,3 +117,27 @@ def test_closure_of_a_thin_wedge_enclosure():
     triangles[outward] = triangles[outward][:, ::-1]  # fronts inward
     # C&W eq. 2.33, to the near pairs' 1e-5 (before the fix: off by 2.8e-4)
     np.testing.assert_allclose(_closure(_turned(triangles)), 1.0, rtol=0, atol=NEAR_RTOL)
+
+
+def test_split_under_edges_keeps_the_area_and_no_piece_straddles_a_cut():
+    """hradio.formfactor.polygon.split_under_edges cuts each receiver by the three planes
+    through its source's edges that contain the receiver's normal: the pieces of a receiver
+    cover its area exactly (to rounding, 1e-12 relative) with the same winding, and no piece
+    has corners on both sides of any of the planes (each lies on one side, to 1e-12)."""
+    from hradio.formfactor.polygon import split_under_edges
+
+    rng = np.random.default_rng(5)
+    receivers, sources = folded_pairs(rng, 30, "vertex", 10.0 ** rng.uniform(-3, 1.5, 30))
+    normals = np.cross(receivers[:, 1] - receivers[:, 0], receivers[:, 2] - receivers[:, 0])
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    pieces, owner = split_under_edges(receivers, np.arange(30), normals, sources)
+    assert len(pieces) > 3 * 30  # the source's projected edges cross these receivers
+    signed = 0.5 * np.einsum("pk,pk->p", np.cross(pieces[:, 1] - pieces[:, 0], pieces[:, 2] - pieces[:, 0]),
+                             normals[owner])
+    assert (signed > 0).all()
+    np.testing.assert_allclose(np.bincount(owner, signed, minlength=30), _areas(receivers), rtol=1e-12)
+    scale = np.abs(receivers).max()
+    for k in range(3):
+        start, along = sources[owner, k], sources[owner, (k + 1) % 3] - sources[owner, k]
+        side = np.einsum("pik,pk->pi", pieces - start[:, None], np.cross(normals[owner], along))
+        assert np.all((side.min(axis=1) >= -1e-12 * scale ** 2) | (side.max(axis=1) <= 1e-12 * scale ** 2))

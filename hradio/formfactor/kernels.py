@@ -38,10 +38,12 @@ mid pairs) or both boundaries by the double contour integral (near pairs):
      them and the estimate accepts a wrong value. The contour integral has no such features: its
      inner integral is closed and the outer one's end-point singularities (``u ln u``) are
      fixed by the geometry, not by the angle.
-   - ``"adaptive"``: the receiver clipped to the source's front (numpy), then integrated by the
-     adaptive scheme of :mod:`hradio.formfactor.quadrature` with the rule kernel, to
-     ``near_rtol``: every refinement level is one drjit launch over all open sub-triangles of
-     all near pairs.
+   - ``"adaptive"``: the receiver clipped to the source's front and split under the source's
+     edges (:func:`~hradio.formfactor.polygon.split_under_edges`), then integrated by the
+     scheme of :mod:`hradio.formfactor.quadrature` with the rule kernel to ``near_rtol``, each
+     level one drjit launch over all open sub-triangles. The thin features of a nearly folded
+     pair or a small gap then run along piece boundaries, yet as thin, so the estimate can still
+     miss ``near_rtol`` there (benchmarks/RESULTS.md, "cleanup"): not for the oracle; it warns.
    - ``"contour"`` (the hierarchy's links): the contour integral at 12 points (against 6), one
      launch at a fixed cost per pair.
 4. Scatter back into the (n,) result.
@@ -65,13 +67,16 @@ compiles once per process and variant; drjit reuses it for every array size.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from ..backend import ensure_variant
+from ..errors import HradioWarning
 from ..registry import check_choice
 from .contour import contour_form_factors
 from .classification import FAR_RATIO, MID_RATIO, PairClasses, classify_corners
-from .polygon import clip_triangles
+from .polygon import clip_triangles, split_under_edges
 from .quadrature import integrate_receiver
 from .rules import DUNAVANT_5, TriangleRule, subdivided
 
@@ -384,11 +389,14 @@ def _unit_normals(tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return np.where(length[:, None] > 0, v / length[:, None], 0.0), length
 
 
-def _front_pieces(rv: np.ndarray, sv: np.ndarray):
-    """Receivers clipped to the front of their source's plane: pieces, owner, area weights."""
+def _front_pieces(rv: np.ndarray, sv: np.ndarray, *, under_source_edges: bool = False):
+    """Receivers clipped to the front of their source's plane: pieces, owner, area weights;
+    with ``under_source_edges`` also split under the source's edges (``split_under_edges``)."""
     n_r, twice_area = _unit_normals(rv)
     n_s, _ = _unit_normals(sv)
     pieces, owner = clip_triangles(rv, sv[:, 0], n_s)
+    if under_source_edges:
+        pieces, owner = split_under_edges(pieces, owner, n_r, sv)
     e1, e2 = pieces[:, 1] - pieces[:, 0], pieces[:, 2] - pieces[:, 0]
     weights = np.einsum("pk,pk->p", np.cross(e1, e2), n_r[owner]) / twice_area[owner]
     return pieces, owner, weights
@@ -418,7 +426,8 @@ def triangle_form_factors_with_error(receiver_vertices, source_vertices,
         Near pairs by the double contour integral of :mod:`hradio.formfactor.contour` to
         ``near_rtol`` by its estimate, with the adaptive quadrature only where that is not met
         (the module docstring, step 3); by the adaptive receiver quadrature alone (to
-        ``near_rtol``; its estimate can be fooled by nearly folded pairs); or by the contour
+        ``near_rtol``; its estimate can be fooled by nearly folded pairs and small gaps, and
+        it warns); or by the contour
         integral at one fixed order (fixed cost per pair, ``near_rtol`` unused). An unknown name
         raises :class:`~hradio.errors.OptionError`.
 
@@ -517,7 +526,7 @@ def _form_factors(corners, corners_at, arrays_at, n, *, rule: TriangleRule = DUN
             err[idx] = np.bincount(owner, np.abs(weights * (high - low)), minlength=idx.size)
 
     near = {"contour": lambda rv, sv: contour_form_factors(rv, sv),
-            "adaptive": lambda rv, sv: _near_pairs(rv, sv, rule, near_rtol),
+            "adaptive": lambda rv, sv: _near_pairs(rv, sv, rule, near_rtol, warn=True),
             "contour_or_adaptive": lambda rv, sv: _checked_contour_pairs(rv, sv, rule, near_rtol)}
     check_choice(near_method, near, "near-pair method (near_method)")
     if classes.near.size:
@@ -549,13 +558,19 @@ def _checked_contour_pairs(rv, sv, rule: TriangleRule, rtol: float) -> tuple[np.
     return f, err
 
 
-def _near_pairs(rv, sv, rule: TriangleRule, rtol: float) -> tuple[np.ndarray, np.ndarray]:
-    """Adaptive receiver quadrature of near pairs, every level one drjit launch."""
+def _near_pairs(rv, sv, rule: TriangleRule, rtol: float, *, warn: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Adaptive receiver quadrature of near pairs, every level one drjit launch; with ``warn``
+    (``near_method="adaptive"``) a HradioWarning that its estimate can be fooled."""
     import drjit as dr
 
+    if warn:
+        warnings.warn(f"near_method='adaptive': {rv.shape[0]} near pair(s) by the receiver quadrature, whose estimate "
+                      "can be fooled where a pair nearly touches (folded, or a small gap) by more than near_rtol; "
+                      "the default near_method='contour_or_adaptive' meets it there", HradioWarning, stacklevel=5)
     # Only the part of the receiver in front of the source's plane sees it (F_dA->s = 0 behind);
-    # clipping there keeps the kink of the integrand out of the quadrature.
-    pieces, owner, weights = _front_pieces(rv, sv)
+    # clipping there keeps the kink of the integrand out of the quadrature, and splitting under
+    # the source's edges its thin features where the source lies close over the receiver.
+    pieces, owner, weights = _front_pieces(rv, sv, under_source_edges=True)
     sources = _triangle_vecs(sv)
 
     def average(pair, triangles):

@@ -148,3 +148,33 @@ def clip_triangles(
     idx = np.arange(n)
     owner = np.concatenate([idx[full], idx[single], idx[double], idx[double]])
     return pieces, owner
+
+
+def split_under_edges(
+    triangles: np.ndarray, owner: np.ndarray, normals: np.ndarray, sources: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Split receiver triangles along the lines under their source's edges.
+
+    ``triangles`` (m, 3, 3) lie in the planes of receivers ``normals[owner]`` (unit, (n, 3));
+    for each edge of the source triangle ``sources[owner]`` ((n, 3, 3)), the plane through the
+    edge that contains the receiver's normal cuts them (its trace on the receiver is the edge
+    projected there), both sides kept: a source lying close over a receiver gives F_dA->s
+    features as thin as its height along those lines, which then run along piece boundaries
+    instead of through the pieces. An edge along the normal has no trace and cuts nothing;
+    pieces below ``DEGENERACY_TOLERANCE`` of their squared diameter (a corner on a plane) are
+    dropped. Returns (pieces, owner) as :func:`clip_triangles`, wound like their parents.
+    """
+    for k in range(3):  # a loop over the source's three edges
+        start = sources[owner, k]
+        along = sources[owner, (k + 1) % 3] - start
+        cut_normal = np.cross(normals[owner], along)
+        cuts = np.linalg.norm(cut_normal, axis=1) > 1e-9 * np.linalg.norm(along, axis=1)
+        plus, plus_owner = clip_triangles(triangles, start, cut_normal)
+        minus, minus_owner = clip_triangles(triangles[cuts], start[cuts], -cut_normal[cuts])
+        triangles = np.concatenate([plus, minus])
+        owner = owner[np.concatenate([plus_owner, np.nonzero(cuts)[0][minus_owner]])]
+        edges = triangles - np.roll(triangles, 1, axis=1)
+        twice_area = np.linalg.norm(np.cross(edges[:, 1], edges[:, 2]), axis=1)
+        kept = twice_area > 2.0 * DEGENERACY_TOLERANCE * np.einsum("pik,pik->pi", edges, edges).max(axis=1)
+        triangles, owner = triangles[kept], owner[kept]
+    return triangles, owner
