@@ -568,3 +568,14 @@ def test_node_child_form_factors_match_the_point_kernel():
     assert 0.2 < (pf > 0).mean() < 0.8
     np.testing.assert_allclose(at, pf, rtol=0, atol=1e-12)
     np.testing.assert_allclose(to, ps.reshape(-1, 4), rtol=0, atol=1e-12)
+
+
+def test_no_pairs_give_empty_form_factors():
+    """Zero pairs are a valid batch (a refinement pass that made no link): both entry points
+    return empty float arrays instead of launching a kernel on empty arrays (drjit raised
+    'incompatible sizes' there)."""
+    from hradio.formfactor.kernels import node_form_factors_with_error, triangle_form_factors_with_error
+
+    for F, err in (triangle_form_factors_with_error(np.zeros((0, 3, 3)), np.zeros((0, 3, 3))),
+                   node_form_factors_with_error(np.eye(3)[None].repeat(2, axis=0), np.zeros(0, int), np.zeros(0, int))):
+        assert F.shape == (0,) and err.shape == (0,) and F.dtype == np.float64

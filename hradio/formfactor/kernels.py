@@ -451,6 +451,8 @@ def triangle_form_factors_with_error(receiver_vertices, source_vertices,
             f"receiver_vertices {rv.shape} and source_vertices {sv.shape} must have the same "
             "shape: one source triangle per receiver triangle."
         )
+    if rv.shape[0] == 0:  # no pairs: nothing to launch (drjit cannot gather from empty arrays)
+        return np.zeros(0), np.zeros(0)
     corners = _pair_corners(rv, sv)
 
     def corners_at(index):
@@ -479,6 +481,8 @@ def node_form_factors_with_error(node_vertices, receiver, source, **options) -> 
     for name, a in (("receiver", receiver), ("source", source)):
         if a.size and (a.min() < 0 or a.max() >= m):
             raise ValueError(f"{name} indices must lie in [0, {m}) (rows of node_vertices)")
+    if receiver.size == 0:  # no pairs: nothing to launch (drjit cannot gather from empty arrays)
+        return np.zeros(0), np.zeros(0)
     Float, _ = _types()
     flat = Float(_aligned(V.reshape(-1)))
     ends = (_index(receiver), _index(source))
