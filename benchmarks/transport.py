@@ -318,10 +318,10 @@ def window_room(cell: float = 0.5):
     for (x0, z0, sx, sy, sz) in ((2.5, 0.5, 1.0, 0.6, 0.8), (1.0, 2.8, 0.8, 0.9, 0.7), (2.8, 2.6, 0.6, 1.2, 0.6)):
         c = np.array([x0, 0.0, z0])
         add(_grid_quad(c + (0, sy, 0), (0, 0, sz), (sx, 0, 0), n(sz), n(sx)), 0.4)  # top, +y
-        add(_grid_quad(c, (0, sy, 0), (0, 0, sz), n(sy), n(sz)), 0.4)  # x0 side, -x
-        add(_grid_quad(c + (sx, 0, 0), (0, 0, sz), (0, sy, 0), n(sz), n(sy)), 0.4)  # +x
-        add(_grid_quad(c, (sx, 0, 0), (0, sy, 0), n(sx), n(sy)), 0.4)  # z0 side, -z
-        add(_grid_quad(c + (0, 0, sz), (0, sy, 0), (sx, 0, 0), n(sy), n(sx)), 0.4)  # +z
+        add(_grid_quad(c, (0, 0, sz), (0, sy, 0), n(sz), n(sy)), 0.4)  # x0 side, -x
+        add(_grid_quad(c + (sx, 0, 0), (0, sy, 0), (0, 0, sz), n(sy), n(sz)), 0.4)  # +x
+        add(_grid_quad(c, (0, sy, 0), (sx, 0, 0), n(sy), n(sx)), 0.4)  # z0 side, -z
+        add(_grid_quad(c + (0, 0, sz), (sx, 0, 0), (0, sy, 0), n(sx), n(sy)), 0.4)  # +z
     emitter = _grid_quad((-1.0, 0.75, 1.0), (0, 2.0, 0), (0, 0, 2.0), 2, 2)  # facing +x
     v = np.concatenate(parts + [emitter])
     nt = len(v)

@@ -10,10 +10,18 @@ up and the exposed part, which should receive all of it, is too dark by the buri
 
 This module measures, per element, the *exposure* e in [0, 1]: the fraction of ``samples``
 (16; 64 more, replacing the first estimate, where it was strictly between 0 and 1) stratified
-points x on the element whose cosine-distributed ray from x does not first hit the
-back of a side that carries no radiosity (a one-sided surface seen from behind: the inside of a
-solid). Rays that escape or hit any front, or a two-sided back, count as exposed. e = 1 exactly
-for an element that sees no such back face; e = 0 for one wholly inside a solid.
+points x on the element that are not *buried*. A point is buried when it lies inside a solid:
+its hemisphere is closed off by the back of sides that carry no radiosity (one-sided surfaces
+seen from behind) in every direction. Each point's cosine-distributed ray tests it; where that
+ray first hits such a back, ``PROBE_RAYS`` more cosine-distributed rays from the same point
+decide: the point is buried only if every one of them hits such a back too. A single back
+face in the ray's way is not burial: a one-sided wall's back seen from outside a room, by an
+emitter lighting it through a window, closes off only part of the emitter's hemisphere (the
+rest escapes or sees into the room), and counting those rays as buried gave that emitter
+exposure 0.54 and, through its enclosed fraction, twice the cluster light it sends
+(benchmarks/RESULTS.md, "exposure"). Rays that escape or hit any front, or a two-sided back,
+leave their point exposed. e = 1 exactly for an element that sees no such back face; e = 0
+for one wholly inside a solid (every ray from a buried point hits a back: no noise there).
 
 The hierarchical solver (:mod:`hradio.solvers.hierarchical`) uses it twice, so that power is
 conserved and goes where it physically lands:
@@ -24,13 +32,14 @@ conserved and goes where it physically lands:
   source, so it transports the *exposed* radiosity of the source, the exposure-weighted mean
   sum(A_c e_c B_c) / sum(A_c e_c) of its leaves, not the plain area mean.
 
-Where e is between 0 and 1 because the element sees a back face at some distance, the weight
-assumes incident radiance spread evenly over its hemisphere (like ambient occlusion); in the
-buried case, which is what it is for, it is exact.
+An element with e strictly between 0 and 1 straddles a solid's boundary (a floor element at
+the edge of a box standing on it): its buried points get no light and its exposed points all
+of the element's, which the weights above make exact.
 
 Points: a jittered sqrt(samples) x sqrt(samples) grid in the unit square, warped to the
 triangle (b0 = 1 - sqrt(u), b1 = v sqrt(u)); directions cosine-weighted (Malley) from two more
-PCG32 numbers; PCG32 stream = the node's id, so values do not depend on batching.
+PCG32 numbers; PCG32 stream = the node's id, so values do not depend on batching (a point's
+probes draw from the same stream, their own states).
 """
 
 from __future__ import annotations
@@ -52,6 +61,12 @@ ENCLOSURE_SAMPLES = 64
 #: fraction the leaf's sum of form factors, so its noise, sqrt(q (1 - q) / n), reaches the leaf's
 #: irradiance; 256 rays keep it at or below 3.1% (1.4% at q = 0.95).
 PARTIAL_ENCLOSURE_SAMPLES = 256
+#: More rays from a point whose first ray hit the inside of a solid: it is buried only if all of
+#: them do too. A point that sees the open through a (cosine-weighted) fraction f of its
+#: hemisphere is taken for buried with probability (1 - f)^(PROBE_RAYS + 1): at most 2.4e-5 on
+#: the emitter outside the window room of tests/test_exposure.py (f >= 0.486), 0.85 at f = 0.01
+#: (almost no light reaches it), 1 for a buried point (f = 0).
+PROBE_RAYS = 15
 #: Rays per Mitsuba call.
 BATCH_RAYS = 1 << 22
 
@@ -127,7 +142,7 @@ class Exposure:
 
     def _estimate(self, vertices, normals, ids, m, round_, enclosure=False):
         out = np.empty(len(vertices))
-        per = max(1, BATCH_RAYS // m)
+        per = max(1, BATCH_RAYS // (m * (1 + PROBE_RAYS)))
         for s in range(0, len(vertices), per):  # batches of elements, each one drjit kernel
             e = min(len(vertices), s + per)
             out[s:e] = self._batch(vertices[s:e], normals[s:e], ids[s:e], m, round_, enclosure=enclosure)
@@ -159,13 +174,10 @@ class Exposure:
         local = mi.warp.square_to_cosine_hemisphere(mi.Point2f(rng.next_float32(), rng.next_float32()))
         d = frame.to_world(local)
         ray = mi.Ray3f(p + nrm * dr.opaque(mi.Float, self.visibility.offset), d)
-        si = self.visibility.mi_scene.ray_intersect_preliminary(ray)
+        si, back, inside = self._inside_hit(ray)
         hit = si.is_valid()
         prim = dr.select(hit, si.prim_index, 0)
-        its = si.compute_surface_interaction(ray)
-        back = hit & (dr.dot(its.n, d) > 0)
-        inside_back = dr.gather(mi.Bool, mi.Bool(np.ascontiguousarray(self.inside[:, 1])), prim, hit)
-        buried = back & inside_back
+        buried = self._enclosed(ray.o, nrm, inside, stream, sub, m, round_)
         count = dr.zeros(mi.Float, k)
         dr.scatter_reduce(dr.ReduceOp.Add, count, dr.select(buried, 1.0, 0.0), elem)
         if not enclosure:
@@ -182,3 +194,42 @@ class Exposure:
         dr.eval(count, seen)
         exposed_n = m - count.numpy().astype(np.float64)
         return np.where(exposed_n > 0, seen.numpy() / np.where(exposed_n > 0, exposed_n, 1.0), 1.0)
+
+    def _inside_hit(self, ray):
+        """(preliminary hit, whether the ray hits a back side, whether that side is the inside
+        of a solid) of ``ray``."""
+        import drjit as dr
+        import mitsuba as mi
+
+        si = self.visibility.mi_scene.ray_intersect_preliminary(ray)
+        hit = si.is_valid()
+        prim = dr.select(hit, si.prim_index, 0)
+        back = hit & (dr.dot(si.compute_surface_interaction(ray).n, ray.d) > 0)
+        inside_back = dr.gather(mi.Bool, mi.Bool(np.ascontiguousarray(self.inside[:, 1])), prim, hit)
+        return si, back, back & inside_back
+
+    def _enclosed(self, origin, normal, inside, stream, sub, m, round_):
+        """Mask over the rays: True where the ray's point (``origin``, ``normal`` its element's)
+        is enclosed by the insides of solids, i.e. its ray hit one (``inside``) and so do all
+        its ``PROBE_RAYS`` probes (module docstring); probes are traced for those points alone."""
+        import drjit as dr
+        import mitsuba as mi
+
+        lanes = dr.compress(inside)
+        n = dr.width(lanes)
+        if n == 0:
+            return inside
+        lane = dr.repeat(lanes, PROBE_RAYS)
+        j = dr.arange(mi.UInt32, n * PROBE_RAYS) % PROBE_RAYS
+        probe_sub = mi.UInt64(dr.gather(mi.UInt32, sub, lane)) * PROBE_RAYS + mi.UInt64(j)
+        rng = mi.PCG32(size=n * PROBE_RAYS,
+                       initstate=(mi.UInt64(self.seed) * 0x9E3779B97F4A7C15 + probe_sub
+                                  + mi.UInt64(round_ + m) * 0xA24BAED4963EE407),
+                       initseq=dr.gather(mi.UInt64, stream, lane))
+        local = mi.warp.square_to_cosine_hemisphere(mi.Point2f(rng.next_float32(), rng.next_float32()))
+        frame = mi.Frame3f(dr.gather(mi.Vector3f, normal, lane))
+        probe = mi.Ray3f(dr.gather(mi.Point3f, origin, lane), frame.to_world(local))
+        self.rays_traced += n * PROBE_RAYS
+        open_ = dr.zeros(mi.Float, dr.width(inside))
+        dr.scatter_reduce(dr.ReduceOp.Add, open_, dr.select(self._inside_hit(probe)[2], 0.0, 1.0), lane)
+        return inside & (open_ == 0)
