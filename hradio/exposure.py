@@ -107,6 +107,9 @@ class Exposure:
         refl, emis = scene.reflectance, scene.emission
         #: (n_triangles, 2) True for the sides that are patches (they reflect or emit).
         self.carries = (refl.max(axis=2) > 0) | (emis.max(axis=2) > 0)
+        v = np.asarray(scene.vertices, dtype=np.float32).astype(np.float64)
+        #: (n_triangles * 3,) float32 winding normals (unnormalised), the side a ray hits
+        self.face_normals = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]).astype(np.float32).ravel()
         self.rays_traced = 0
         self.any_inside = bool(self.inside.any())
 
@@ -142,7 +145,7 @@ class Exposure:
 
     def _estimate(self, vertices, normals, ids, m, round_, enclosure=False):
         out = np.empty(len(vertices))
-        per = max(1, BATCH_RAYS // (m * (1 + PROBE_RAYS)))
+        per = max(1, BATCH_RAYS // m)
         for s in range(0, len(vertices), per):  # batches of elements, each one drjit kernel
             e = min(len(vertices), s + per)
             out[s:e] = self._batch(vertices[s:e], normals[s:e], ids[s:e], m, round_, enclosure=enclosure)
@@ -177,6 +180,7 @@ class Exposure:
         si, back, inside = self._inside_hit(ray)
         hit = si.is_valid()
         prim = dr.select(hit, si.prim_index, 0)
+        dr.eval(si.t, hit, prim, back, inside)  # once: the probes below need ``inside`` evaluated
         buried = self._enclosed(ray.o, nrm, inside, stream, sub, m, round_)
         count = dr.zeros(mi.Float, k)
         dr.scatter_reduce(dr.ReduceOp.Add, count, dr.select(buried, 1.0, 0.0), elem)
@@ -204,7 +208,8 @@ class Exposure:
         si = self.visibility.mi_scene.ray_intersect_preliminary(ray)
         hit = si.is_valid()
         prim = dr.select(hit, si.prim_index, 0)
-        back = hit & (dr.dot(si.compute_surface_interaction(ray).n, ray.d) > 0)
+        normal = dr.gather(mi.Vector3f, mi.Float(self.face_normals), prim, hit)  # one mesh: prim = triangle
+        back = hit & (dr.dot(normal, ray.d) > 0)
         inside_back = dr.gather(mi.Bool, mi.Bool(np.ascontiguousarray(self.inside[:, 1])), prim, hit)
         return si, back, back & inside_back
 
@@ -219,17 +224,21 @@ class Exposure:
         n = dr.width(lanes)
         if n == 0:
             return inside
-        lane = dr.repeat(lanes, PROBE_RAYS)
-        j = dr.arange(mi.UInt32, n * PROBE_RAYS) % PROBE_RAYS
-        probe_sub = mi.UInt64(dr.gather(mi.UInt32, sub, lane)) * PROBE_RAYS + mi.UInt64(j)
-        rng = mi.PCG32(size=n * PROBE_RAYS,
-                       initstate=(mi.UInt64(self.seed) * 0x9E3779B97F4A7C15 + probe_sub
-                                  + mi.UInt64(round_ + m) * 0xA24BAED4963EE407),
-                       initseq=dr.gather(mi.UInt64, stream, lane))
-        local = mi.warp.square_to_cosine_hemisphere(mi.Point2f(rng.next_float32(), rng.next_float32()))
-        frame = mi.Frame3f(dr.gather(mi.Vector3f, normal, lane))
-        probe = mi.Ray3f(dr.gather(mi.Point3f, origin, lane), frame.to_world(local))
-        self.rays_traced += n * PROBE_RAYS
         open_ = dr.zeros(mi.Float, dr.width(inside))
-        dr.scatter_reduce(dr.ReduceOp.Add, open_, dr.select(self._inside_hit(probe)[2], 0.0, 1.0), lane)
+        per = max(1, BATCH_RAYS // PROBE_RAYS)
+        for s in range(0, n, per):  # batches of points (one unless most of a batch hit an inside)
+            chunk = dr.gather(mi.UInt32, lanes, dr.arange(mi.UInt32, s, min(n, s + per)))
+            lane = dr.repeat(chunk, PROBE_RAYS)
+            j = dr.arange(mi.UInt32, dr.width(lane)) % PROBE_RAYS
+            probe_sub = mi.UInt64(dr.gather(mi.UInt32, sub, lane)) * PROBE_RAYS + mi.UInt64(j)
+            rng = mi.PCG32(size=dr.width(lane),
+                           initstate=(mi.UInt64(self.seed) * 0x9E3779B97F4A7C15 + probe_sub
+                                      + mi.UInt64(round_ + m) * 0xA24BAED4963EE407),
+                           initseq=dr.gather(mi.UInt64, stream, lane))
+            local = mi.warp.square_to_cosine_hemisphere(mi.Point2f(rng.next_float32(), rng.next_float32()))
+            frame = mi.Frame3f(dr.gather(mi.Vector3f, normal, lane))
+            probe = mi.Ray3f(dr.gather(mi.Point3f, origin, lane), frame.to_world(local))
+            dr.scatter_reduce(dr.ReduceOp.Add, open_, dr.select(self._inside_hit(probe)[2], 0.0, 1.0), lane)
+            dr.eval(open_)
+        self.rays_traced += n * PROBE_RAYS
         return inside & (open_ == 0)
