@@ -115,3 +115,4 @@ def test_kept_cluster_links_carry_their_monte_carlo_transfer_through_a_slit(monk
     assert not receiver_is_cluster.any()
     assert abs(model / monte_carlo - 1) < 0.05, (model, monte_carlo)
 
+

@@ -436,3 +436,60 @@ def test_near_cluster_links_carry_the_form_factor(seed):
     A = sol.element_areas[upper]
     H = float((A * sol.radiosity[upper, 0]).sum() / A.sum()) / 0.5
     assert H == pytest.approx(expected, rel=0.05), H
+
+
+def _big_emitter_over_a_small_square(height=0.25, side=0.25, n=8):
+    """A 1 x 1 m emitter made of two triangles (y = 0, facing +y, E = 1, black) and, centred
+    ``height`` above it, a ``side`` x ``side`` square facing it (-y), an n x n grid of quads of
+    reflectance 0.5: one small receiver cluster under an element far larger than it."""
+    tris = list(quad_triangles(np.array([(0, 0, 0), (0, 0, 1), (1, 0, 1), (1, 0, 0)], dtype=float)))
+    low = len(tris)
+    c0 = 0.5 - side / 2
+    for i in range(n):
+        for j in range(n):
+            x0, x1 = c0 + side * i / n, c0 + side * (i + 1) / n
+            z0, z1 = c0 + side * j / n, c0 + side * (j + 1) / n
+            quad = quad_triangles(np.array([(x0, height, z0), (x0, height, z1), (x1, height, z1), (x1, height, z0)]))
+            tris += [t[[0, 2, 1]] for t in quad]
+    tris = np.asarray(tris, dtype=float)
+    refl = np.zeros((len(tris), 3))
+    refl[low:] = 0.5
+    emis = np.zeros((len(tris), 3))
+    emis[:low] = 1.0
+    return array_scene(tris, refl, emis)
+
+
+def _mean_point_to_square_form_factor(height=0.25, side=0.25, m=200):
+    """Mean over the small square of the differential-element form factor to the parallel unit
+    square below it: four corner rectangles per point (Howell B-3, element parallel to a
+    rectangle over one corner), averaged over m x m points (converged to 1e-6)."""
+    def corner(X, Y):
+        return (X / np.sqrt(1 + X * X) * np.arctan(Y / np.sqrt(1 + X * X))
+                + Y / np.sqrt(1 + Y * Y) * np.arctan(X / np.sqrt(1 + Y * Y))) / (2 * np.pi)
+
+    u = 0.5 - side / 2 + side * (np.arange(m) + 0.5) / m
+    x, z = np.meshgrid(u, u)
+    return float(sum(corner(a / height, b / height) for a in (x, 1 - x) for b in (z, 1 - z)).mean())
+
+
+def test_a_large_emitter_is_split_for_the_small_cluster_below_it():
+    """A small square (one cluster of 128 triangles) 0.25 m above a 1 x 1 m emitter of two
+    triangles, clustered, link budget 300, no closure: its mean irradiance is the mean
+    point-to-square form factor, 0.8227 (Howell B-3, averaged in closed form per point). The
+    emitter's triangles (bounding radius 0.75 m) are too large for that distance, so no opening
+    of the receiver cluster makes their cluster links admissible; the cluster oracle splits the
+    emitter instead (SPLIT_ELEMENT_ENDS), and the admissible links carry the triangles' own
+    irradiance vector (hradio.clusters.transfer.ELEMENT_SOURCE_FIELD). Measured over seeds 0-3:
+    0.967-1.008 of it, mean 0.988; opening the receiver cluster alone, 0.736-0.946, mean 0.838.
+    Limit: the mean within 3 %."""
+    expected = _mean_point_to_square_form_factor()
+    assert expected == pytest.approx(0.82273, abs=1e-4)
+    ratios = []
+    for seed in range(4):
+        sol = hradio.solve(_big_emitter_over_a_small_square(), clustering=True, closure=False, link_budget=300,
+                           seed=seed)
+        assert sol.status == "budget"
+        upper = sol.elements.normals[:, 1] < -0.5
+        A = sol.element_areas[upper]
+        ratios.append(float((A * sol.radiosity[upper, 0]).sum() / A.sum()) / 0.5 / expected)
+    assert abs(np.mean(ratios) - 1.0) < 0.03, ratios

@@ -579,3 +579,35 @@ def test_no_pairs_give_empty_form_factors():
     for F, err in (triangle_form_factors_with_error(np.zeros((0, 3, 3)), np.zeros((0, 3, 3))),
                    node_form_factors_with_error(np.eye(3)[None].repeat(2, axis=0), np.zeros(0, int), np.zeros(0, int))):
         assert F.shape == (0,) and err.shape == (0,) and F.dtype == np.float64
+
+
+def test_irradiance_vector_is_the_point_form_factor_for_every_facing_normal():
+    """Lambert's irradiance vector Phi of a triangle (hradio.formfactor.pointpolygon.
+    irradiance_vector) gives F_dA->T = n . Phi for every normal n whose hemisphere holds the
+    whole triangle (Arvo 1994): against the clipped closed form point_to_polygon on random
+    points in front of the triangle and random such normals (to 1e-12); far away it tends to
+    the point source A cos_s / (pi d^2) along the direction to the centroid (relative 1e-3 at
+    d = 100 triangle sizes), and it is 0 behind the triangle's plane."""
+    from hradio.formfactor.pointpolygon import irradiance_vector, point_to_polygon
+
+    rng = np.random.default_rng(7)
+    tri = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.2, 0.9, 0.0]])  # front +z
+    checked = 0
+    for _ in range(200):
+        x = rng.uniform(-1, 2, 3) * [1, 1, 0] + [0, 0, rng.uniform(0.05, 2)]
+        n = rng.normal(size=3)
+        n /= np.linalg.norm(n)
+        if not np.all((tri - x) @ n > 1e-9):  # only normals that see the whole triangle
+            continue
+        phi = irradiance_vector(x[None], tri[None])[0]
+        assert phi @ n == pytest.approx(point_to_polygon(x[None], n[None], tri)[0], abs=1e-12)
+        checked += 1
+    assert checked > 20
+    far = np.array([30.0, 40.0, 80.0])
+    c = tri.mean(axis=0)
+    d = np.linalg.norm(c - far)
+    w = (c - far) / d
+    area = 0.5 * np.linalg.norm(np.cross(tri[1] - tri[0], tri[2] - tri[0]))
+    point = area * (-w[2]) / (np.pi * d * d) * w  # cos_s = n_s . (far - c) / d
+    np.testing.assert_allclose(irradiance_vector(far[None], tri[None])[0], point, rtol=1e-3)
+    assert np.all(irradiance_vector(np.array([[0.3, 0.3, -1.0]]), tri[None]) == 0.0)

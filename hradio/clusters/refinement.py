@@ -16,7 +16,8 @@ lost their near field, and a generated 16k-triangle room absorbed 75% of the emi
 eps 1e-3 instead of 97%. Otherwise the link's error is estimated as
 rho_R Phi A_proj,R ((r_R + r_S) / d + u), u the visibility uncertainty (1 for partial, 1/(n+2)
 for unanimous rays), and refined when it exceeds eps * P like element links. The end with the
-larger bounding radius is opened; element ends are left to the element oracle.
+larger bounding radius is opened; element ends are left to the element oracle, unless the
+element alone is too large for the distance (``SPLIT_ELEMENT_ENDS``: it is split in four).
 """
 
 from __future__ import annotations
@@ -55,6 +56,18 @@ UNBIASED_VISIBILITY = True
 #: (seed 1 1.038), CIEDE2000 2.63 (2.61), where main had 0.918 / 3.58; benchmarks/RESULTS.md,
 #: "doorgap2".
 REDRAW_EACH_ROUND = True
+#: A link to open between a cluster and an element too large for their distance (d <=
+#: ADMISSIBILITY r_e, the element's bounding radius alone: no opening of the cluster end can make
+#: the link admissible) is opened at the element: it is split in four (as the element oracle
+#: would) and the cluster keeps its end. The cluster oracle used to open the cluster end whatever
+#: the sizes, and a large element stayed a source of cluster links its children should have
+#: carried: the bathroom's light panel (two triangles of 1.3 m^2, bounding radius 1.4 m) kept
+#: cluster links to the room's small clusters 0.7-2 of its radius away, partly visible through the
+#: window; at the link budget their 8-ray visibility left 78 % of that light on links whose rays had
+#: all been blocked (benchmarks/RESULTS.md, "Lead ... 17 December"). Links the cluster end's
+#: opening can make admissible still open it (opening the larger end there made a clustered box's
+#: element-to-cluster links at d / (r_R + r_S) ~ 1.5 deliver twice their light: tests/test_clustering.py).
+SPLIT_ELEMENT_ENDS = True
 
 
 class ClusterRefinement:
@@ -120,7 +133,7 @@ class ClusterRefinement:
 
     def refine(self, nodes, B, reflectance_max, *, eps, total_power, max_new: int | None = None, Bx=None,
                spread=None, min_area=None, allowed_error=None, receiver_weight=None, leaves=None,
-               leaf_weight=None):
+               leaf_weight=None, split=None):
         """One pass: open the cluster links that must or should be opened. Returns the new
         element <- element pairs (receiver, source) for the element-link evaluator, and whether
         anything changed. ``allowed_error(radiosity, area)``: the power error [W] each link may
@@ -132,7 +145,11 @@ class ClusterRefinement:
         link's error falls on whichever patch faces the source, so the most important one
         decides); None: 1. ``leaves``, ``leaf_weight``: the element trees' leaves and their
         exposed areas A e, on which the links made or redrawn here draw their source points
-        (:meth:`~hradio.clusters.links.ClusterSampling.weigh_sources`); None: on the patches."""
+        (:meth:`~hradio.clusters.links.ClusterSampling.weigh_sources`); None: on the patches.
+        ``split(ids)``: splits element nodes ``ids`` of the hierarchy and returns their children
+        (len(ids), 4) and the hierarchy's new nodes; with it, a link whose element end alone is
+        too large for the distance (and may be split by ``min_area``) is opened at that end
+        (:data:`SPLIT_ELEMENT_ENDS`); None: element ends are left to the element oracle."""
         if self._wake:
             self._wake = False
             if self._hidden or self._negligible:
@@ -178,11 +195,12 @@ class ClusterRefinement:
                                      A_R * self._max_radiosity(L.source, nodes, B, Bx, spread))
             negligible &= bound < NEGLIGIBLE_SHARE * allowed
         open_ = (~admissible & ~negligible) | (admissible & (err > allowed))
+        split_src, split_rcv = self._element_ends_to_split(L, r_R, r_S, d, nodes, min_area, split)
         if max_new is not None:  # the link budget: open only the worst links it still allows
             counts = self.ct.child_ptr[1:] - self.ct.child_ptr[:-1]
             end = np.where(L.receiver < 0, L.receiver, L.source)
             fan = counts[cluster_index(np.minimum(end, -1))].astype(np.float64)
-            fan = np.where(self_link, fan**2, fan)
+            fan = np.where(self_link, fan**2, np.where(split_src | split_rcv, 4.0, fan))
             priority = np.where(open_, np.where(admissible, err, np.inf), -1.0)
             order = np.argsort(-priority, kind="stable")
             chosen = order[np.cumsum(fan[order]) <= max(max_new, 0)]
@@ -206,11 +224,13 @@ class ClusterRefinement:
         sel = L.select(open_)
         keep = L.select(~open_ & ~dormant)
         s_self = sel.receiver == sel.source
-        # which end: the cluster end with the larger radius (element ends are never opened here)
+        # which end: the cluster end with the larger radius, or an element end too large for the
+        # distance (SPLIT_ELEMENT_ENDS; other element ends are left to the element oracle)
         rR, rS = r_R[open_], r_S[open_]
         rc, sc = sel.receiver < 0, sel.source < 0
-        open_rcv = rc & (~sc | (rR >= rS)) & ~s_self
-        open_src = ~open_rcv & sc & ~s_self
+        split_src, split_rcv = split_src[open_], split_rcv[open_]
+        open_rcv = rc & (~sc | (rR >= rS)) & ~s_self & ~split_src
+        open_src = ~open_rcv & sc & ~s_self & ~split_rcv
         parts_r, parts_s = [], []
         # self-links: every ordered pair of children (a child patch with itself is planar: skipped)
         if s_self.any():
@@ -235,12 +255,32 @@ class ClusterRefinement:
             own, kid = self.ct.children(cluster_index(sel.source[open_src]))
             parts_r.append(sel.receiver[open_src][own])
             parts_s.append(kid)
+        if split_src.any() or split_rcv.any():  # an element end too large: its four children
+            n_src = int(split_src.sum())
+            kids, nodes = split(np.concatenate([sel.source[split_src], sel.receiver[split_rcv]]).astype(np.int64))
+            parts_r += [np.repeat(sel.receiver[split_src], 4), kids[n_src:].ravel()]
+            parts_s += [kids[:n_src].ravel(), np.repeat(sel.source[split_rcv], 4)]
         new_r = np.concatenate(parts_r) if parts_r else np.zeros(0, np.int64)
         new_s = np.concatenate(parts_s) if parts_s else np.zeros(0, np.int64)
         both_el = (new_r >= 0) & (new_s >= 0)
         fresh = self.evaluate(new_r[~both_el], new_s[~both_el], nodes)
         self.links = ClusterLinks.concatenate([keep, fresh])
         return new_r[both_el], new_s[both_el], True
+
+    def _element_ends_to_split(self, L: ClusterLinks, r_R, r_S, d, nodes, min_area, split):
+        """(split the source, split the receiver): bool masks over ``L`` of the links between a
+        cluster and an element whose bounding radius alone makes the link non-admissible
+        (d <= ADMISSIBILITY r_e) and that ``min_area`` lets split in four (:data:`SPLIT_ELEMENT_ENDS`)."""
+        none = np.zeros(L.n_links, dtype=bool)
+        if split is None or not SPLIT_ELEMENT_ENDS:
+            return none, none
+        rc, sc = L.receiver < 0, L.source < 0
+
+        def splittable(ids):
+            return nodes.areas[np.maximum(ids, 0)] / 4.0 >= (0.0 if min_area is None else min_area) * (1 - 1e-9)
+
+        return (rc & ~sc & (d <= ADMISSIBILITY * r_S) & splittable(L.source),
+                sc & ~rc & (d <= ADMISSIBILITY * r_R) & splittable(L.receiver))
 
     def _redraw(self, L: ClusterLinks, mask, nodes) -> None:
         """The transport visibility of the kept links ``L[mask]`` drawn again, in place, from

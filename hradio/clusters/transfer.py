@@ -58,6 +58,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..formfactor.pointpolygon import irradiance_vector
 from ..segments import run_starts, segment_arange
 from .links import ClusterLinks, cluster_index
 
@@ -67,6 +68,15 @@ from .links import ClusterLinks, cluster_index
 #: first (8M: about 270 MB each for sources and receivers).
 EXACT_PATCHES = 64
 EXACT_ENTRIES = 1 << 23
+#: An admissible link from an element carries the element's exact unoccluded field at the
+#: receiver's centre, Lambert's irradiance vector Phi of the triangle (irradiance B n . Phi,
+#: :func:`hradio.formfactor.pointpolygon.irradiance_vector`), instead of the point source at its
+#: centre (B A cos_s / (pi d^2) along w): the same far away, but at the 1.5-3 (r_R + r_S) where
+#: a large element's links are admissible the point source overestimates (a disc of radius a on
+#: its axis at distance d: (d^2 + a^2) / d^2, 1.44 at d = 1.5 a). The bathroom's light panel
+#: (two triangles of bounding radius 1.4 m) delivered 1.415 of the Monte Carlo transfer of its
+#: live cluster links that way (benchmarks/RESULTS.md, "Lead ... ninth session").
+ELEMENT_SOURCE_FIELD = True
 
 
 class ClusterTransfer:
@@ -108,11 +118,21 @@ class ClusterTransfer:
         d = np.maximum(dist, r_R + r_S)
         es = links.source[~cs_]
         cos_s = np.maximum(-np.einsum("ij,ij->i", nodes.normals[es], w[~cs_]), 0.0)
+        src_factor = nodes.areas[es] * cos_s / np.pi
+        if ELEMENT_SOURCE_FIELD:  # admissible links from elements: the triangle's own field
+            from .refinement import ADMISSIBILITY
+
+            field = dist[~cs_] > ADMISSIBILITY * (r_R[~cs_] + r_S[~cs_])
+            rows = np.nonzero(~cs_)[0][field]
+            phi = irradiance_vector(c_R[rows], nodes.vertices[es[field]])
+            size = np.linalg.norm(phi, axis=1)
+            w[rows] = np.where(size[:, None] > 0, phi / np.where(size > 0, size, 1.0)[:, None], w[rows])
+            src_factor[field] = size * d[rows] ** 2  # so that I / d^2 is |Phi| B
         er = links.receiver[~cr]
         cos_r = np.maximum(np.einsum("ij,ij->i", nodes.normals[er], w[~cr]), 0.0)
         geo = {"links": links, "cr": cr, "cs": cs_, "r_R": r_R, "a_R": a_R, "r_S": r_S, "w": w, "d": d,
                "src_cluster": cluster_index(links.source[cs_]), "src_element": es,
-               "src_factor": nodes.areas[es] * cos_s / np.pi, "rcv_element": er, "cos_r": cos_r,
+               "src_factor": src_factor, "rcv_element": er, "cos_r": cos_r,
                "inv_d2": np.where(links.uniform, 0.0, links.visibility * links.kernel / (d * d)),
                "uniform": np.nonzero(links.uniform)[0],
                "uniform_flux": (links.visibility * links.kernel / np.pi)[links.uniform]}

@@ -89,3 +89,27 @@ def point_to_polygon(points, normals, polygon) -> np.ndarray:
     front = (x - p[0]) @ source_normal > 0.0  # the source's front must face the point
     f = np.where(front, np.clip(two_pi_f / (2.0 * np.pi), 0.0, 1.0), 0.0)
     return f if np.ndim(points) > 1 else float(f[0])
+
+
+def irradiance_vector(points, triangles) -> np.ndarray:
+    """The irradiance vector Phi (n, 3) of triangle i at point i: F_dA->T = n . Phi for every
+    unit normal n whose hemisphere holds the whole triangle (Lambert's contour integral above
+    without the clipping, as one vector: Phi = 1/(2 pi) sum_k g_k theta_k; Arvo 1994, "The
+    irradiance Jacobian for partially occluded polyhedral sources"). A Lambertian triangle of
+    radiosity B gives irradiance B n . Phi [W/m^2] there. Far away it is A cos_s / (pi d^2) along
+    the direction to the triangle; near it, it is the exact field that the point approximation
+    is not. 0 where the point is behind the triangle's plane (its front is the counter-clockwise
+    winding normal)."""
+    x = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    tri = np.asarray(triangles, dtype=np.float64).reshape(-1, 3, 3)
+    R = tri - x[:, None, :]
+    phi = np.zeros_like(x)
+    for k in range(3):  # the three edges
+        a, b = R[:, k], R[:, (k + 1) % 3]
+        c = np.cross(b, a)
+        s = np.linalg.norm(c, axis=-1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(s > 0.0, np.arctan2(s, _dot(a, b)) / s, 0.0)
+        phi += c * ratio[:, None]
+    front = _dot(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), x - tri[:, 0]) > 0
+    return np.where(front[:, None], phi / (2.0 * np.pi), 0.0)

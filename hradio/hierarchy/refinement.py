@@ -192,6 +192,13 @@ class Refinement:
         leaves = self.h.tree.leaves()
         return {"leaves": leaves, "leaf_weight": self.h.nodes.areas[leaves] * self.h.exposure[leaves]}
 
+    def _split_elements(self, ids):
+        """Split element nodes ``ids`` for the cluster oracle (an element end larger than the
+        cluster at the other end, :data:`hradio.clusters.refinement.SPLIT_ELEMENT_ENDS`):
+        their children (len(ids), 4) and the hierarchy's nodes after the split."""
+        self.h.split(ids)
+        return self.h.tree.first_child[ids][:, None] + np.arange(4), self.h.nodes
+
     def _weights(self):
         """The importance weight of every node of the current tree, or None without importance."""
         return None if self.importance is None else self.importance.weights(self.h)
@@ -262,7 +269,8 @@ class Refinement:
                                        total_power=self.total_power, max_new=self.room(settled),
                                        spread=h.spread, min_area=self.min_area,
                                        allowed_error=self._allowed_error if self.oracle.receiver_relative else None,
-                                       receiver_weight=self._weights(), **self._source_leaves())
+                                       receiver_weight=self._weights(), split=self._split_elements,
+                                       **self._source_leaves())
         if cl.budget_limited and not self.budget_hit:
             self.budget_hit, self.budget_reason = True, self._reason()
         if er.size:
