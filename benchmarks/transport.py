@@ -131,8 +131,10 @@ def link_irradiance(h, links, clustering, B, Bx, masks=None):
     saved = links.visibility.copy()
     for name, m in (masks or {}).items():
         links.visibility[:] = np.where(m, saved, 0.0)
+        h.plan_key = None  # the gather plan holds the form factors: make it again from these
         out[name] = irradiance(h, links, Bx) * ce
     links.visibility[:] = saved
+    h.plan_key = None
     if clustering is not None:
         Bs, Bxs = scaled_sources(h, B, Bx)
         out["cluster"] = push(h, clustering.gather(h.nodes, Bs, n, Bx=Bxs, exposure=h.exposure)) * cc
