@@ -28,10 +28,11 @@ def _box_hierarchy():
 
 def test_source_points_are_drawn_on_the_leaves_by_their_power():
     """One leaf of patch 0 shines (Bx = 1), every other leaf is dark: a source cluster's points
-    land on that leaf in proportion to its power A (Bx + b) against the others' A b, b the
-    floor SOURCE_FLOOR times the brightest leaf's radiosity (the sampling rule of
-    ClusterSampling.weigh_sources; exact share computed from the areas), not on its patch as a
-    whole: drawn by patches, the bright patch's four leaves would share its points by area."""
+    land on that leaf but for the floor's share (the sampling rule of
+    ClusterSampling.weigh_sources: A (Bx + b), b SOURCE_FLOOR times the mean radiosity of the
+    leaf's own cluster, or of the root where its cluster is dark; here at most 2 SOURCE_FLOOR of
+    the root's weight, plus 4 sigma of 20,000 draws), not on its patch as a whole: drawn by
+    patches, the bright patch's four leaves would share its points by area (1/4 each)."""
     h = _box_hierarchy()
     n_patches = h.patches.n_patches
     roots = np.arange(n_patches)
@@ -51,11 +52,9 @@ def test_source_points_are_drawn_on_the_leaves_by_their_power():
     on_plane = np.abs((points - v[0]) @ h.nodes.normals[0]) < 1e-9
     uv = np.linalg.lstsq(np.stack([v[1] - v[0], v[2] - v[0]], axis=1), (points[on_plane] - v[0]).T, rcond=None)[0]
     inside = (uv >= -1e-9).all(axis=0) & (uv.sum(axis=0) <= 0.5 + 1e-9)
-    A = h.nodes.areas
-    weights = A[leaves] * (np.where(leaves == bright, 1.0, 0.0) + SOURCE_FLOOR)
-    share = weights[leaves == bright].sum() / weights.sum()  # 0.9868 here
-    sigma = np.sqrt(share * (1 - share) / k)
-    assert abs(inside.sum() / k - share) < 4 * sigma, (inside.sum() / k, share)
+    off = 1 - inside.sum() / k
+    allowed = 2 * SOURCE_FLOOR
+    assert off <= allowed + 4 * np.sqrt(allowed / k), off
 
 
 def test_kept_cluster_links_carry_their_monte_carlo_transfer_through_a_slit(monkeypatch):
@@ -115,3 +114,61 @@ def test_kept_cluster_links_carry_their_monte_carlo_transfer_through_a_slit(monk
     assert not receiver_is_cluster.any()
     assert abs(model / monte_carlo - 1) < 0.05, (model, monte_carlo)
 
+
+
+def test_a_dim_cluster_draws_its_source_points_by_its_own_power():
+    """The floor of the source weights is relative to each cluster's own light: the brightest
+    leaf of the box shines at 1, and in a leaf cluster away from it one patch shines at 1e-6
+    of that (a room lit a millionth as brightly), its other patches are dark. That cluster's
+    points land on the shining patch but for the floor's share: at most SOURCE_FLOOR of the
+    cluster's weight (plus 4 sigma of 20,000 draws). With the floor a fraction of the
+    *brightest* node's radiosity (1e-5 of 1, ten times this patch's own), the dark patches
+    took their share by area: 1/2 to 2/3 of the points here (fails). A cluster dark throughout
+    is drawn by area (every patch possible; shares from the patches' areas, 4 sigma)."""
+    h = _box_hierarchy()
+    n_patches = h.patches.n_patches
+    roots = np.arange(n_patches)
+    cl = Clustering(build_clusters(h.nodes.vertices[roots], h.nodes.areas[roots], h.nodes.normals[roots]),
+                    n_patches, visibility=None, n_rays=4, seed=3)
+    ct = cl.ct
+    leaves = h.tree.leaves()
+    position = np.empty(n_patches, dtype=np.int64)
+    position[ct.order] = np.arange(n_patches)
+    size = ct.stop - ct.start
+    away = (ct.level > 0) & (size >= 2) & ((position[0] < ct.start) | (position[0] >= ct.stop))
+    dim_cluster, dark_cluster = np.nonzero(away)[0][:2]  # two leaf clusters without patch 0
+    lit_patch = ct.order[ct.start[dim_cluster]]
+    Bx = np.zeros((h.tree.n_nodes, 3))
+    Bx[h.tree.first_child[0]] = 1.0
+    Bx[lit_patch] = 1e-6  # a patch root and its own leaf (patches other than 0 are unsplit)
+    cl.weigh_sources(h.nodes, Bx, leaves, h.nodes.areas[leaves])
+    k = 20_000
+    corners = np.ascontiguousarray(h.nodes.vertices.reshape(-1, 9).T)
+
+    def patch_of_points(cluster):
+        ends = np.array([-(cluster + 1)])
+        points, _ = cl._sample_points(ends, h.nodes, corners, k, cl._draws(ends, k), 0, cl._source_cdf)
+        members = ct.order[ct.start[cluster]:ct.stop[cluster]]
+        v = h.nodes.vertices[members]  # (m, 3, 3): which member's triangle holds each point
+        e1, e2 = v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]
+        d = points[:, None, :] - v[None, :, 0]
+        normal = np.cross(e1, e2)
+        plane = np.abs(np.einsum("pmj,mj->pm", d, normal)) < 1e-9 * np.linalg.norm(normal, axis=1)
+        g = np.stack([np.einsum("mj,mj->m", e1, e1), np.einsum("mj,mj->m", e1, e2),
+                      np.einsum("mj,mj->m", e2, e2)], axis=1)
+        b1, b2 = np.einsum("pmj,mj->pm", d, e1), np.einsum("pmj,mj->pm", d, e2)
+        det = g[:, 0] * g[:, 2] - g[:, 1] ** 2
+        u, w = (g[:, 2] * b1 - g[:, 1] * b2) / det, (g[:, 0] * b2 - g[:, 1] * b1) / det
+        inside = plane & (u >= -1e-9) & (w >= -1e-9) & (u + w <= 1 + 1e-9)
+        assert (inside.sum(axis=1) >= 1).all()
+        return members, np.argmax(inside, axis=1)
+
+    members, which = patch_of_points(dim_cluster)
+    off = np.mean(members[which] != lit_patch)
+    allowed = SOURCE_FLOOR / (1 + SOURCE_FLOOR)
+    assert off <= allowed + 4 * np.sqrt(allowed / k), off
+
+    members, which = patch_of_points(dark_cluster)
+    share = h.nodes.areas[members] / h.nodes.areas[members].sum()
+    counts = np.bincount(which, minlength=len(members)) / k
+    assert (np.abs(counts - share) < 4 * np.sqrt(share * (1 - share) / k)).all(), (counts, share)

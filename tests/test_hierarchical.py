@@ -183,6 +183,40 @@ def test_furnace_per_element_error_with_child_weights():
     assert float((e * h.element_areas).sum() / h.element_areas.sum()) < 0.02
 
 
+def test_child_weights_of_a_partly_shadowed_link_follow_each_childs_visibility(monkeypatch):
+    """A floor triangle (0,0)-(2,0)-(0,2) lit by a small emitter 2 m above (0.3, 0.3), with a
+    plate at height 0.5 over x >= 0.8: by similar triangles every floor point with x >= 0.967
+    is in its shadow, so the receiver's corner child at vertex 1 (x >= 1) sees none of the
+    source and its corner child at vertex 0 (x <= 1) nearly all. The link is partly visible,
+    and its child columns (hradio.hierarchy.links, CHILD_VISIBILITY) give the shadowed child
+    no share of the link's light: exactly 0 (every ray to it is blocked). With the unoccluded
+    point form factors alone that child took 0.79 of the mean share (measured; > 0.3 asserted)."""
+    from hradio.hierarchy.links import evaluate_links
+    from hradio.visibility import Visibility
+
+    receiver = [[0, 0, 0], [2, 0, 0], [0, 2, 0]]
+    source = [[0.2, 0.2, 2], [0.2, 0.4, 2], [0.4, 0.2, 2]]  # faces down
+    plate = [[[0.8, -1, 0.5], [3, -1, 0.5], [3, 3, 0.5]], [[0.8, -1, 0.5], [3, 3, 0.5], [0.8, 3, 0.5]]]
+    tris = np.array([receiver, source, *plate], dtype=float)
+    emission = np.zeros((4, 3))
+    emission[1] = 1.0
+    scene = array_scene(tris, np.full((4, 3), 0.5), emission)
+    normals = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
+    normals /= np.linalg.norm(normals, axis=1)[:, None]
+    visibility = Visibility(scene)
+    links = evaluate_links(np.array([0]), np.array([1]), tris, normals, visibility, n_rays=16, stream_offset=0)
+    assert 0 < links.visibility[0] < 1  # partly visible: the shadow crosses the receiver
+    weight = links.child_weight[0]  # corner children at vertices 0, 1, 2, then the middle one
+    assert weight[1] == 0.0, weight
+    assert weight[0] > 1.0, weight  # the lit corner child takes more than the mean share
+    import hradio.hierarchy.links as link_module
+
+    monkeypatch.setattr(link_module, "CHILD_VISIBILITY", False)
+    unoccluded = evaluate_links(np.array([0]), np.array([1]), tris, normals, visibility, n_rays=16,
+                                stream_offset=0).child_weight[0]
+    assert unoccluded[1] > 0.3, unoccluded
+
+
 @pytest.mark.parametrize("eps", [1e-3, 1e-4])
 def test_final_gather_makes_the_furnace_exact(eps):
     """With the final gather every leaf gathers over its ancestors' links with its own form

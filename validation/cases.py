@@ -502,12 +502,13 @@ NOT_IN_QUICK_SUITE = {
     "modern-hall-quick": "the hall's 57k patches take minutes to solve even clustered at eps 1e-2 "
                          "on 2 cores (335 s at eps 1e-3, measured), over the quick suite's 2-3 "
                          "minute budget. Run it with --case modern-hall-quick.",
-    "door-gap-quick": "hradio's default solver still fails it (issue 16), narrowly: room B comes out 2.0 % too "
-                      "bright (luminance ratio 1.020, mean CIEDE2000 2.63 against 2.4; seed 1: 1.038, 2.61; "
-                      "clustered, cluster links transporting fresh rays from power-drawn leaf sources; "
-                      "benchmarks/RESULTS.md, doorgap2); the dense solver's excess is the slit's jambs, one "
-                      "element deep (1.009 and 1.27 with them in 2 cm cells; RESULTS.md, doorgap); its "
-                      "reference takes ~1 min on 2 cores. Run it with --case door-gap-quick.",
+    "door-gap-quick": "hradio's default solver still fails it (issue 16), narrowly: luminance ratio 0.975, mean "
+                      "CIEDE2000 2.49 against 2.4 (solve seeds 1-3: 0.966 / 2.11, 0.997 / 1.88, 0.953 / 2.21; "
+                      "the solve's own seed-to-seed noise is ~1.4 CIEDE2000); the slit's jambs are too bright "
+                      "on room B's side, lit through receiver clusters that lend them the visibility of the "
+                      "wall faces beside them (benchmarks/RESULTS.md, doorgap3; the dense solver's excess, "
+                      "the jambs one element deep: doorgap); its reference takes ~1 min on 2 cores. Run it "
+                      "with --case door-gap-quick.",
     **{f"light-{name}-quick": "the light cases' solves took 37-146 s each and the sky cases' references "
                               "82-233 s on the 2 shared cores they were measured on (about 13 minutes "
                               "for the five, uncached), over the quick suite's 2-3 minute budget. Run "

@@ -8,7 +8,7 @@ shadow rays between random points of the two ends (as for element links). At the
 the points lie on patches drawn in proportion to their exposed area A e (:mod:`hradio.exposure`):
 irradiance is a mean over area. At the source end they are drawn in proportion to the power the
 patches send out, A e (Bx + b), Bx the exposed radiosity when the link is made and b a floor
-(``SOURCE_FLOOR`` of the brightest node's) that keeps every patch possible: the transfer is
+(``SOURCE_FLOOR`` of the patch's own leaf cluster's mean) that keeps every patch possible: the transfer is
 sum_p B_p integral K V over the source's patches, and the cluster carries it as one visibility
 times its patches' summed intensity, so the visibility must be the one its *light* sees. Drawn by
 area, a cluster that straddles a wall or an opening (the lit side of a wall and the dim room
@@ -35,13 +35,15 @@ from ..segments import segment_arange
 
 #: Sample points computed per chunk of this many (a memory-traffic choice; no effect on values).
 SAMPLE_CHUNK = 1 << 15
-#: The floor b of the source end's sampling weight A e (Bx + b), as a fraction of the brightest
-#: node's exposed radiosity (max over channels): a patch that is still dark keeps a chance in
-#: proportion to its area, and a cluster that is dark throughout is sampled by area. 1e-3 of the
-#: lamp was more than the whole radiosity of a room lit through a door gap (room B's 1e-3 of
-#: the lamp's), so its clusters were drawn by area there and a cluster straddling the wall lent
-#: its dim side's visibility to its lit side (door-gap-quick luminance ratio 1.046 and
-#: CIEDE2000 2.98 instead of 1.020 and 2.63 at 1e-5; benchmarks/RESULTS.md, "doorgap2").
+#: The floor b of the source end's sampling weight A e (Bx + b), as a fraction of the exposed
+#: radiosity (max over channels) of the node's own leaf cluster, its area mean (where that
+#: cluster is dark throughout, of its nearest ancestor that is not): a patch that is still dark
+#: keeps a chance in proportion to its area, at most about this share of a cluster's points, and
+#: a cluster dark throughout is sampled by area. Relative to the cluster, not to the scene's
+#: brightest node: a floor of the lamp's radiosity (1e-3 of it, then 1e-5) was more than the whole
+#: radiosity of a room lit through a door gap, or of any room far enough from the light, whose
+#: clusters were then drawn by area, so a cluster straddling a wall lent its dim side's
+#: visibility to its lit side (benchmarks/RESULTS.md, "doorgap2" and "doorgap3").
 SOURCE_FLOOR = 1e-5
 #: Clusters of at most this many patches have their ends' mean cosine (the kernel factor's
 #: denominator, :meth:`ClusterSampling.evaluate`) summed patch by patch; larger ones take the
@@ -177,10 +179,34 @@ class ClusterSampling:
             order = np.argsort(where, kind="stable")
             node, area = np.asarray(leaves)[order], np.asarray(leaf_weight, dtype=np.float64)[order]
             first = np.searchsorted(where[order], np.arange(self.n_patches + 1), side="left")
-        Bp = np.asarray(B)[node].max(axis=1)
-        floor = SOURCE_FLOOR * float(Bp.max()) if Bp.size else 0.0
-        weight = area * (np.maximum(Bp, 0.0) + floor) if floor > 0 else area
+        Bp = np.maximum(np.asarray(B)[node].max(axis=1), 0.0)
+        weight = area * (Bp + SOURCE_FLOOR * self._floor_scale(Bp, area, first))
         self._source_cdf = SamplePopulation(np.concatenate([[0.0], np.cumsum(weight)]), first, node)
+
+    def _floor_scale(self, radiosity, area, first) -> np.ndarray:
+        """Per sampled node (in cluster order, ``first`` as in :class:`SamplePopulation`; ``area``
+        its A e): the area-weighted mean ``radiosity`` of its leaf cluster, or where that is 0 of
+        the nearest ancestor cluster whose mean is not; 1 where the whole scene is dark (then
+        every weight is the area's). A loop over the tree's levels, not its clusters."""
+        ct = self.ct
+        lo, hi = (ct.start, ct.stop) if first is None else (first[ct.start], first[ct.stop])
+        power = np.concatenate([[0.0], np.cumsum(area * radiosity)])
+        summed = np.concatenate([[0.0], np.cumsum(area)])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = np.where(summed[hi] > summed[lo], (power[hi] - power[lo]) / (summed[hi] - summed[lo]), 0.0)
+        scale = np.where(mean > 0, mean, 0.0)
+        if scale[0] <= 0:
+            scale[0] = 1.0
+        for level in range(1, int(ct.level.max()) + 1):  # top-down, a loop over tree levels
+            idx = np.nonzero(ct.level == level)[0]
+            scale[idx] = np.where(mean[idx] > 0, mean[idx], scale[ct.parent[idx]])
+        # the leaf clusters (their children are patches) partition the cluster order
+        leaf = np.nonzero(ct.child_ids[ct.child_ptr[:-1]] >= 0)[0]
+        leaf = leaf[np.argsort(ct.start[leaf])]
+        owner = np.repeat(leaf, ct.stop[leaf] - ct.start[leaf])  # the leaf cluster at each position
+        if first is None:
+            return scale[owner]
+        return scale[np.repeat(owner, np.diff(first))]
 
     def _population(self, population):
         """``population``, or the patches by exposed area (``_sampling_cdf``) where it is None."""

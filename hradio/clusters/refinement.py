@@ -51,7 +51,8 @@ UNBIASED_VISIBILITY = True
 #: source points by the new radiosity's power (:mod:`hradio.clusters.links`): links kept in the
 #: first round, when only the emitters shine, would otherwise carry points drawn by area for
 #: good (on a cluster that straddles a wall, the visibility of its dim side lent to its lit one).
-#: Measured on door-gap-quick with the leaf sources and SOURCE_FLOOR 1e-5: luminance ratio 1.020
+#: Measured on door-gap-quick with the leaf sources and a floor of 1e-5 of the brightest node's
+#: radiosity (SOURCE_FLOOR before it became relative to each cluster's own): luminance ratio 1.020
 #: (seed 1 1.038), CIEDE2000 2.63 (2.61), where main had 0.918 / 3.58; benchmarks/RESULTS.md,
 #: "doorgap2".
 REDRAW_EACH_ROUND = True

@@ -20,11 +20,14 @@ A link r <- s carries (Hanrahan, Salzman & Aupperle 1991):
   0), the shape of the transfer across the receiver one level down: when r is split, the solver
   hands child k the share child_weight_k (times its exposure, renormalised) of the link's
   irradiance instead of an even share, so the receiver's first-order variation is kept and the
-  link still delivers exactly A_r F_rs B_s in all;
+  link still delivers exactly A_r F_rs B_s in all; on a partly visible link (0 < H < 1) each
+  column is also multiplied by its child's own visible fraction (``CHILD_VISIBILITY``), so the
+  share follows the shadow as well as the unoccluded kernel;
 - ``source_weight``: F from r's centroid to the four children of s (corner children by vertex,
   then the middle one), over their mean: when s is split, the link transports the weighted mean
   of its children's radiosity, which keeps the correlation between the source's light and the
-  kernel that a plain mean misses (a bright pool under the light seen by the ceiling).
+  kernel that a plain mean misses (a bright pool under the light seen by the ceiling); on a
+  partly visible link, times the visible fraction of each child seen from r.
 
 Child columns are in vertex order of ``node_vertices``; the solver maps them to tree slots.
 
@@ -163,6 +166,13 @@ def child_centroids(vertices: np.ndarray) -> np.ndarray:
 LINK_BATCH = 1 << 17
 
 
+#: Weigh the child columns of a partly visible link (0 < H < 1: a shadow boundary crosses it) by
+#: each child's own visible fraction: with the unoccluded shape alone, a link from a lit room
+#: onto a slit's jamb handed the jamb's far half, which sees almost none of the room, its
+#: unoccluded share, many times the light it can see (benchmarks/RESULTS.md, "doorgap3").
+CHILD_VISIBILITY = True
+#: The first PCG32 stream of the children's rays (:func:`_seen_by_children`), far above the links' own.
+CHILD_STREAMS = np.uint64(1 << 56)
 #: Shadow rays per link, as a multiple of ``n_rays``, where an end is partly buried
 #: (0 < exposure < 1): half its samples may start inside a solid, so its visible fraction is the
 #: product of two unknowns, and the solver divides by the exposure to show the exposed part.
@@ -203,6 +213,40 @@ def shadow_fraction(node_vertices, receiver, source, facing, visibility, *, n_ra
     return H
 
 
+def midpoint_children(vertices: np.ndarray) -> np.ndarray:
+    """(n, 4, 3, 3) the four midpoint children of triangles (n, 3, 3), in the order of the links'
+    child columns: the corner children at vertices 0, 1, 2 (wound as their parent), then the
+    middle one."""
+    v0, v1, v2 = vertices[:, 0], vertices[:, 1], vertices[:, 2]
+    m01, m12, m20 = (v0 + v1) / 2, (v1 + v2) / 2, (v2 + v0) / 2
+    return np.stack([np.stack(c, axis=1) for c in ((v0, m01, m20), (m01, v1, m12), (m20, m12, v2), (m01, m12, m20))],
+                    axis=1)
+
+
+def _seen_by_children(pf, ps, H, node_vertices, receiver, source, visibility, *, n_rays: int, stream_offset: int):
+    """The child columns of the partly visible links (0 < H < 1) times each child's own visible
+    fraction (``n_rays`` rays per child: the receiver's children against the source, the receiver
+    against the source's children); a row that then sees nothing keeps its unoccluded shape.
+    Link k's receiver child c draws from stream CHILD_STREAMS + 8 (stream_offset + k) + c, its
+    source child c from that + 4, apart from the links' own."""
+    idx = np.nonzero((H > 0) & (H < 1))[0]
+    if idx.size == 0:
+        return pf, ps
+    V = np.asarray(node_vertices)
+    m = idx.size
+    streams = CHILD_STREAMS + np.uint64(8) * (stream_offset + idx.astype(np.uint64))[:, None] + np.arange(4, dtype=np.uint64)
+    whole_r, whole_s = np.repeat(V[receiver[idx]], 4, axis=0), np.repeat(V[source[idx]], 4, axis=0)
+    seen_r = visibility.pair_fraction(midpoint_children(V[receiver[idx]]).reshape(-1, 3, 3), whole_s, n_rays=n_rays,
+                                      streams=streams.ravel()).reshape(m, 4)
+    seen_s = visibility.pair_fraction(whole_r, midpoint_children(V[source[idx]]).reshape(-1, 3, 3), n_rays=n_rays,
+                                      streams=(streams + np.uint64(4)).ravel()).reshape(m, 4)
+    pf, ps = pf.copy(), ps.copy()
+    for w, seen in ((pf, seen_r), (ps, seen_s)):
+        shaped = w[idx] * seen
+        w[idx] = np.where(shaped.sum(axis=1, keepdims=True) > 0, shaped, w[idx])
+    return pf, ps
+
+
 def _evaluate_batch(receiver, source, node_vertices, node_normals, visibility, *, n_rays: int, stream_offset: int,
                     quadrature: dict | None = None, node_exposure: np.ndarray | None = None):
     """:class:`Links` for receiver <- source node pairs, with form factors, errors and visibility.
@@ -226,6 +270,9 @@ def _evaluate_batch(receiver, source, node_vertices, node_normals, visibility, *
     spread = pf.max(axis=1) - pf.min(axis=1)
     H = shadow_fraction(node_vertices, receiver, source, F0 > 0, visibility, n_rays=n_rays,
                         stream_offset=stream_offset, node_exposure=node_exposure)
+    if CHILD_VISIBILITY and visibility is not None:
+        pf, ps = _seen_by_children(pf, ps, H, node_vertices, receiver, source, visibility,
+                                   n_rays=n_rays, stream_offset=stream_offset)
     return Links(receiver=receiver, source=source, unoccluded=F0.astype(LINK_DTYPES["unoccluded"], copy=False),
                  visibility=H, spread=spread.astype(LINK_DTYPES["spread"]),
                  quadrature_error=np.asarray(err, dtype=LINK_DTYPES["quadrature_error"]),
