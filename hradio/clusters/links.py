@@ -199,9 +199,15 @@ class ClusterSampling:
         area[c] = self.ct.area[ci]
         if e.size:  # per node once (far fewer nodes than link ends), then per end
             v = nodes.vertices[: int(e.max()) + 1]
-            cen = v.mean(axis=1)
+            # v.mean(axis=1) and the corners' largest np.linalg.norm, spelt out corner by corner
+            # and coordinate by coordinate (the same values; numpy's reductions over axes of
+            # three are slow)
+            cen = (v[:, 0] + v[:, 1] + v[:, 2]) / 3
+            offset = v - cen[:, None]
+            offset *= offset
+            dist = np.sqrt((offset[..., 0] + offset[..., 1]) + offset[..., 2])
             center[~c] = cen[e]
-            radius[~c] = np.linalg.norm(v - cen[:, None], axis=2).max(axis=1)[e]
+            radius[~c] = np.maximum(np.maximum(dist[:, 0], dist[:, 1]), dist[:, 2])[e]
         area[~c] = nodes.areas[e]
         return c, center, radius, area
 

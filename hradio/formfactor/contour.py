@@ -70,11 +70,33 @@ def clip_to_front(triangles: np.ndarray, origins: np.ndarray, normals: np.ndarra
     cut = triangles + t[..., None] * (v_next - triangles)
     offers = np.stack([triangles, cut], axis=2).reshape(n, 6, 3)  # corner 0, cut 01, corner 1, ...
     valid = np.stack([inside, crosses], axis=2).reshape(n, 6)
-    order = np.argsort(~valid, axis=1, kind="stable")[:, :4]
-    count = valid.sum(axis=1)
-    polygon = np.take_along_axis(offers, order[..., None], axis=1)
+    # the valid offers first, in order (then the others, in order): the order of each of the 64
+    # patterns of six flags looked up, not sorted per triangle
+    pattern = valid.astype(np.intp) @ (1 << np.arange(6))
+    order = _COMPACTION[pattern] + 6 * np.arange(n)[:, None]
+    count = _COMPACTION_COUNT[pattern]
+    polygon = offers.reshape(-1, 3)[order]
     polygon[count == 3, 3] = polygon[count == 3, 0]
     return polygon, np.where(count >= 3, count, 0)
+
+
+#: For each pattern of six valid flags (bit k: offer k), the first four offers of the stable order
+#: that puts the valid offers first (:func:`clip_to_front`), and the number of valid offers.
+_COMPACTION = np.array([sorted(range(6), key=lambda k, p=p: not (p >> k) & 1)[:4] for p in range(64)],
+                       dtype=np.intp)
+_COMPACTION_COUNT = np.array([bin(p).count("1") for p in range(64)])
+
+
+def _row_max(a: np.ndarray) -> np.ndarray:
+    """(n,) the largest of the three columns of ``a`` (n, 3): ``a.max(axis=1)``, column by column
+    (numpy's reduction over a short axis is slow)."""
+    return np.maximum(np.maximum(a[:, 0], a[:, 1]), a[:, 2])
+
+
+def _extent(triangles: np.ndarray) -> np.ndarray:
+    """(n,) the largest side of each triangle's bounding box: ``np.ptp(t, axis=1).max(axis=1)``."""
+    v0, v1, v2 = triangles[:, 0], triangles[:, 1], triangles[:, 2]
+    return _row_max(np.maximum(np.maximum(v0, v1), v2) - np.minimum(np.minimum(v0, v1), v2))
 
 
 def _gauss_legendre(n: int):
@@ -104,10 +126,10 @@ def _inner(p, q0, d, length):
     return (antiderivative(length - a) - antiderivative(-a)) / length
 
 
-def _edge_pair(p0, dp, q0, dq, rules):
-    """sum over the rules of int_0^1 int_0^1 ln |p0 + s dp - q0 - t dq| dt ds (one value per rule),
-    the outer integral split at the points of edge p nearest q0 and q0 + dq and where the two
-    edges' lines pass closest (four pieces)."""
+def _pieces(p0, dp, q0, dq):
+    """(used, lp2, lq, pieces): whether both edges have a length, |dp|^2 and |dq| (1 where not),
+    and the four pieces (start, width) of edge p's [0, 1], split at the points nearest q0 and
+    q0 + dq and where the two edges' lines pass closest."""
     import drjit as dr
 
     lp2 = dr.squared_norm(dp)
@@ -127,9 +149,43 @@ def _edge_pair(p0, dp, q0, dq, rules):
     lo = dr.minimum(dr.minimum(b1, b2), b3)
     hi = dr.maximum(dr.maximum(b1, b2), b3)
     mid = b1 + b2 + b3 - lo - hi
+    Float = type(lp2)
+    bounds = [Float(0.0), lo, mid, hi, Float(1.0)]
+    return used, lp2, lq, [(a, b - a) for a, b in zip(bounds[:-1], bounds[1:])]
+
+
+def _piece_count(p0, dp, q0, dq):
+    """The number of :func:`_pieces` of non-zero width (mi.UInt32): the pieces where two of the
+    split points coincide, or one lies at an end of the edge, add nothing to the integral."""
+    import drjit as dr
+
+    *_, pieces = _pieces(p0, dp, q0, dq)
+    UInt32 = dr.uint32_array_t(type(pieces[0][1]))
+    count = dr.zeros(UInt32, dr.width(pieces[1][1]))
+    for _, width in pieces:  # trace-time loop over the four pieces
+        count += dr.select(width != 0, 1, 0)
+    return count
+
+
+def _edge_pair(p0, dp, q0, dq, rules, n_pieces: int):
+    """sum over the rules of int_0^1 int_0^1 ln |p0 + s dp - q0 - t dq| dt ds (one value per rule),
+    over the lanes whose edge p has ``n_pieces`` pieces of non-zero width (:func:`_piece_count`):
+    those pieces in order, each by the rule. A piece of zero width adds (w * 0) * term = 0 to the
+    sums, so leaving it out gives the same sums bit for bit at a fraction of the cost."""
+    import drjit as dr
+
+    used, lp2, lq, pieces = _pieces(p0, dp, q0, dq)
+    UInt32 = dr.uint32_array_t(type(lp2))
+    # the pieces of non-zero width, compacted in order: slot m takes the m-th of them
+    seen = dr.zeros(UInt32, dr.width(lp2))
+    slots = [(dr.zeros(type(lp2), 1), dr.zeros(type(lp2), 1)) for _ in range(n_pieces)]
+    for a, width in pieces:
+        some = width != 0
+        slots = [(dr.select(some & (seen == m), a, sa), dr.select(some & (seen == m), width, sw))
+                 for m, (sa, sw) in enumerate(slots)]
+        seen += dr.select(some, 1, 0)
     totals = [dr.zeros(type(lp2), 1) for _ in rules]
-    for a, b in ((0.0, lo), (lo, mid), (mid, hi), (hi, 1.0)):
-        width = b - a
+    for a, width in slots:
         for k, (nodes, weights) in enumerate(rules):
             for s, w in zip(nodes, weights):
                 x = dr.fma(dp, a + width * float(s), p0)
@@ -158,38 +214,53 @@ def contour_form_factors(receivers: np.ndarray, sources: np.ndarray, *, points: 
     n_s = np.cross(sv[:, 1] - sv[:, 0], sv[:, 2] - sv[:, 0])
     r_poly, r_count = clip_to_front(rv, sv[:, 0], n_s)
     s_poly, s_count = clip_to_front(sv, rv[:, 0], n_r)
+    # coplanar pairs (nothing of one strictly in front of the other) see nothing
+    size = np.maximum(_extent(rv), _extent(sv))
+    tolerance = PLANE_TOLERANCE * size
+    facing = ((_row_max(np.einsum("pik,pk->pi", sv - rv[:, :1], n_r)) > tolerance * twice_area)
+              & (_row_max(np.einsum("pik,pk->pi", rv - sv[:, :1], n_s))
+                 > tolerance * np.linalg.norm(n_s, axis=1)))
+    ok = (r_count >= 3) & (s_count >= 3) & (twice_area > 0) & facing
+    scale = np.where(ok, 1.0 / (np.pi * np.where(twice_area > 0, twice_area, 1.0)), 0.0)  # 1 / (2 pi A_r)
     # one lane per edge pair that contributes: both edges of non-zero length (a triangle's
     # fourth edge has none) and not perpendicular (d_i . d_j = 0)
     dp_all = np.roll(r_poly, -1, axis=1) - r_poly
     dq_all = np.roll(s_poly, -1, axis=1) - s_poly
     dots = np.einsum("pik,pjk->pij", dp_all, dq_all)
-    active = np.nonzero((dots != 0.0).ravel())[0]
+    active = np.nonzero(((dots != 0.0) & ok[:, None, None]).ravel())[0]  # the pairs that see each other
+    if active.size == 0:
+        return np.zeros(n), np.zeros(n)
     Float, Vector = _types()
     R, S = Float(_aligned(r_poly.reshape(-1))), Float(_aligned(s_poly.reshape(-1)))
     code = _index(active)
-    pair = code // 16
-    i = (code // 4) % 4
-    j = code % 4
 
-    def corner(flat, k):
-        base = 12 * pair + 3 * (k % 4)
-        return Vector(*(dr.gather(Float, flat, base + c) for c in range(3)))
+    def edges(lanes=None):  # (p0, dp, q0, dq) of every lane, or of the lanes ``lanes`` (mi.UInt32)
+        c = code if lanes is None else dr.gather(type(code), code, lanes)
+        pair, i, j = c // 16, (c // 4) % 4, c % 4
 
-    p0, q0 = corner(R, i), corner(S, j)
-    dp, dq = corner(R, i + 1) - p0, corner(S, j + 1) - q0
+        def corner(flat, k):
+            base = 12 * pair + 3 * (k % 4)
+            return Vector(*(dr.gather(Float, flat, base + c) for c in range(3)))
+
+        p0, q0 = corner(R, i), corner(S, j)
+        return p0, corner(R, i + 1) - p0, q0, corner(S, j + 1) - q0
+
+    # the lanes grouped by how many of their four pieces have a width (about half of them do
+    # not): one launch per group, each tracing only the pieces it integrates
+    count = _piece_count(*edges())
+    dr.eval(count)
+    count = count.numpy()
     rules = [_graded_rule(points), _graded_rule(lower_points)]
-    terms = _edge_pair(p0, dp, q0, dq, rules)
-    dr.eval(*terms)
+    terms = [np.zeros(active.size) for _ in rules]
+    for n_pieces in range(1, 5):  # a loop over the four group sizes
+        lanes = np.nonzero(count == n_pieces)[0]
+        if lanes.size:
+            values = _edge_pair(*edges(_index(lanes)), rules, n_pieces)
+            dr.eval(*values)
+            for t, v in zip(terms, values):
+                t[lanes] = v.numpy()
     owner = active // 16
     weight = dots.ravel()[active]
-    sums = [np.bincount(owner, weight * np.asarray(t.numpy(), dtype=np.float64), minlength=n) for t in terms]
-    # coplanar pairs (nothing of one strictly in front of the other) see nothing
-    size = np.maximum(np.ptp(rv, axis=1).max(axis=1), np.ptp(sv, axis=1).max(axis=1))
-    tolerance = PLANE_TOLERANCE * size
-    facing = ((np.einsum("pik,pk->pi", sv - rv[:, :1], n_r).max(axis=1) > tolerance * twice_area)
-              & (np.einsum("pik,pk->pi", rv - sv[:, :1], n_s).max(axis=1)
-                 > tolerance * np.linalg.norm(n_s, axis=1)))
-    ok = (r_count >= 3) & (s_count >= 3) & (twice_area > 0) & facing
-    scale = np.where(ok, 1.0 / (np.pi * np.where(twice_area > 0, twice_area, 1.0)), 0.0)  # 1 / (2 pi A_r)
+    sums = [np.bincount(owner, weight * t, minlength=n) for t in terms]
     high, low = (total * scale for total in sums)
     return np.clip(high, 0.0, 1.0), np.abs(high - low)

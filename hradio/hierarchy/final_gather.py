@@ -144,10 +144,14 @@ def final_gather(h: Hierarchy, links: Links, *, max_pairs: int, visibility=None,
     # the pairs' link as its position in receiver order (the gather plan's, so that a leaf's
     # pairs read their links side by side), int32 where it fits (half of int64's 8 bytes a pair)
     rank = np.empty(links.n_links, dtype=np.int32 if links.n_links < 2**31 else np.int64)
-    rank[receiver_order(links)] = np.arange(links.n_links, dtype=rank.dtype)
+    order = receiver_order(links)
+    rank[order] = np.arange(links.n_links, dtype=rank.dtype)
     link_index = rank[pk]
     del pk, pl, F  # the largest of the pass's arrays, before the kept pairs are copied out
+    # "order": the receiver order, handed to the gather plan that follows (which sorts by the same
+    # key) so that it is sorted once
     h.final_pairs = {"key": (id(links), links.n_links, n), "flat": flat, "leaves": leaves[some],
-                     "starts": (np.cumsum(kept) - kept)[some], "link": link_index[keep], "weight": weight[keep]}
+                     "starts": (np.cumsum(kept) - kept)[some], "link": link_index[keep], "weight": weight[keep],
+                     "order": order}
     h.plan_key = None
     return n_made

@@ -74,7 +74,12 @@ def gather_plan(h: Hierarchy, links: Links) -> GatherPlan:
     h.plan = h.plan_key = None  # the stale plan's bytes are free before the new one's are taken
     fc_all = h.tree.first_child
     n_l = links.n_links
-    order = receiver_order(links)
+    final = h.final_pairs
+    if final is not None and final["key"] != key:
+        final = h.final_pairs = None  # links or tree changed since the final gather
+    # the final gather sorted the same links by receiver already: its order, once (then dropped)
+    order = final.pop("order", None) if final is not None else None
+    order = receiver_order(links) if order is None else order
     # sources
     s = links.source[order]
     fs = fc_all[s]
@@ -105,9 +110,6 @@ def gather_plan(h: Hierarchy, links: Links) -> GatherPlan:
     # receivers
     r = links.receiver[order]
     fc = fc_all[r]
-    final = h.final_pairs
-    if final is not None and final["key"] != key:
-        final = h.final_pairs = None  # links or tree changed since the final gather
     flat = final["flat"][order] if final is not None else np.zeros(n_l, dtype=bool)
     inner = np.nonzero((fc >= 0) & ~flat)[0]
     kids = fc[inner, None] + np.arange(4)  # (m, 4)

@@ -124,7 +124,12 @@ class Links:
                       for name, t in LINK_DTYPES.items()})
 
     def select(self, mask) -> "Links":
-        return Links(*(getattr(self, f.name)[mask] for f in dataclasses.fields(self)))
+        """The links where the boolean ``mask`` holds (or at the integer indices ``mask``), in
+        order. The mask is turned into indices once and every column taken by them (a boolean
+        index searched the mask again for each of the ten columns)."""
+        mask = np.asarray(mask)
+        index = np.flatnonzero(mask) if mask.dtype == np.bool_ else mask
+        return Links(*(np.take(getattr(self, f.name), index, axis=0) for f in dataclasses.fields(self)))
 
     @staticmethod
     def concatenate(parts) -> "Links":
@@ -144,7 +149,10 @@ def child_triangles(vertices: np.ndarray) -> np.ndarray:
 
 
 def _normalised(w: np.ndarray) -> np.ndarray:
-    mean = w.mean(axis=1, keepdims=True)
+    """(n, 4) float32 rows of ``w`` (n, 4) over their mean (1 where the mean is 0); the mean summed
+    column by column, as ``w.mean(axis=1)`` sums a row of four (the same values, without numpy's
+    slow reduction over a short axis)."""
+    mean = ((((w[:, 0] + w[:, 1]) + w[:, 2]) + w[:, 3]) / 4)[:, None]
     return np.where(mean > 0, w / np.where(mean > 0, mean, 1.0), 1.0).astype(np.float32)
 
 
@@ -173,7 +181,9 @@ def evaluate_links(receiver, source, node_vertices, node_normals, visibility, *,
                    quadrature: dict | None = None, node_exposure: np.ndarray | None = None):
     """:class:`Links` for receiver <- source node pairs, in batches of LINK_BATCH (see
     :func:`_evaluate_batch`). ``node_exposure`` (per node, :mod:`hradio.exposure`): links with a
-    partly buried end get ``PARTIAL_RAY_FACTOR * n_rays`` shadow rays."""
+    partly buried end get ``PARTIAL_RAY_FACTOR * n_rays`` shadow rays. Links whose ends do not see
+    each other (F^unoccluded = 0, which the refinement drops) get no shadow rays and no child form
+    factors: visibility and spread 0, child and source weights 1."""
     receiver = node_ids(receiver)
     source = node_ids(source)
     parts = [
@@ -222,8 +232,14 @@ def _evaluate_batch(receiver, source, node_vertices, node_normals, visibility, *
     # every kernel gathers the corners from the node arrays (no per-link corner arrays)
     F0, err = node_form_factors_with_error(node_vertices, receiver, source,
                                            **(quadrature or {}))
-    pf, ps = node_child_form_factors(node_vertices, node_normals, receiver, source)
-    spread = pf.max(axis=1) - pf.min(axis=1)
+    # the child form factors of the pairs that see each other alone (F^unoccluded > 0: the
+    # links the refinement keeps); the others carry nothing and keep spread 0 and weights 1
+    pf, ps = np.zeros((n, 4)), np.zeros((n, 4))
+    seen = np.flatnonzero(F0 > 0)
+    if seen.size:
+        pf[seen], ps[seen] = node_child_form_factors(node_vertices, node_normals, receiver[seen], source[seen])
+    spread = (np.maximum(np.maximum(pf[:, 0], pf[:, 1]), np.maximum(pf[:, 2], pf[:, 3]))
+              - np.minimum(np.minimum(pf[:, 0], pf[:, 1]), np.minimum(pf[:, 2], pf[:, 3])))
     H = shadow_fraction(node_vertices, receiver, source, F0 > 0, visibility, n_rays=n_rays,
                         stream_offset=stream_offset, node_exposure=node_exposure)
     return Links(receiver=receiver, source=source, unoccluded=F0.astype(LINK_DTYPES["unoccluded"], copy=False),

@@ -45,16 +45,17 @@ def transfer_error(links, node_area, node_reflectance, radiosity, radiosity_spre
     ``receiver_weight`` (per node, dimensionless; None: 1), e.g. the sensors' importance
     (:mod:`hradio.hierarchy.importance`)."""
     r, s = links.receiver, links.source
-    Bs = radiosity[s].max(axis=1)
+    # the channel maxima per node, then per link (far fewer nodes than links; the same values)
+    Bs = radiosity.max(axis=1)[s]
     H = links.tested_visibility  # the rays the decision is made from, not those it transports
     partial = (H > 0) & (H < 1)
     u = np.where(partial, 1.0, 1.0 / (n_rays + 2.0))
-    rho = node_reflectance[r].max(axis=1)
+    rho = node_reflectance.max(axis=1)[r]
     if receiver_weight is not None:
         rho = rho * receiver_weight[r]
     return rho * node_area[r] * (
         Bs * (H * (links.spread + links.quadrature_error) + links.unoccluded * u)
-        + links.unoccluded * H * radiosity_spread[s].max(axis=1)
+        + links.unoccluded * H * radiosity_spread.max(axis=1)[s]
     )
 
 
