@@ -20,8 +20,9 @@ integrand, only of its derivative (a u ln u term). The outer integral runs over 
 receiver split at the points nearest the source edge's two ends and at the point where the two
 edges' lines pass closest (where that term sits), each piece mapped by s = a + (b - a) (3 u^2 -
 2 u^3) (whose vanishing derivative at both ends smooths the u ln u terms) and integrated by
-Gauss-Legendre. The cost is fixed per pair (16 edge pairs x 4 pieces x the rule's points, one
-drjit kernel for all pairs): it does not grow with how close or
+Gauss-Legendre; a piece of zero width (two split points that coincide, or one at an end of the
+edge) adds nothing and is skipped. The cost is bounded per pair (16 edge pairs x 4 pieces x the
+rule's points, one drjit kernel for all pairs): it does not grow with how close or
 how well the pair must be resolved, unlike the adaptive receiver quadrature
 (:mod:`hradio.formfactor.quadrature`) whose sub-triangles multiply toward a shared edge.
 
@@ -167,29 +168,51 @@ def _piece_count(p0, dp, q0, dq):
     return count
 
 
-def _edge_pair(p0, dp, q0, dq, rules, n_pieces: int):
+def _edge_pair(p0, dp, q0, dq, rules, count):
     """sum over the rules of int_0^1 int_0^1 ln |p0 + s dp - q0 - t dq| dt ds (one value per rule),
-    over the lanes whose edge p has ``n_pieces`` pieces of non-zero width (:func:`_piece_count`):
-    those pieces in order, each by the rule. A piece of zero width adds (w * 0) * term = 0 to the
-    sums, so leaving it out gives the same sums bit for bit at a fraction of the cost."""
+    over the ``count`` pieces of non-zero width of edge p (:func:`_piece_count`), in order, each
+    by the rules. A piece of zero width adds (w * 0) * term = 0 to the sums, so leaving it out
+    gives the same sums bit for bit at a fraction of the cost. One symbolic loop over (piece,
+    rule point): its body is traced once, whatever the rules' sizes, and each lane runs only its
+    own pieces (the caller sorts the lanes by ``count`` so that the lanes of a vector agree)."""
     import drjit as dr
 
     used, lp2, lq, pieces = _pieces(p0, dp, q0, dq)
-    UInt32 = dr.uint32_array_t(type(lp2))
-    # the pieces of non-zero width, compacted in order: slot m takes the m-th of them
-    seen = dr.zeros(UInt32, dr.width(lp2))
-    slots = [(dr.zeros(type(lp2), 1), dr.zeros(type(lp2), 1)) for _ in range(n_pieces)]
-    for a, width in pieces:
-        some = width != 0
-        slots = [(dr.select(some & (seen == m), a, sa), dr.select(some & (seen == m), width, sw))
-                 for m, (sa, sw) in enumerate(slots)]
-        seen += dr.select(some, 1, 0)
-    totals = [dr.zeros(type(lp2), 1) for _ in rules]
-    for a, width in slots:
-        for k, (nodes, weights) in enumerate(rules):
-            for s, w in zip(nodes, weights):
-                x = dr.fma(dp, a + width * float(s), p0)
-                totals[k] += (float(w) * width) * _inner(x, q0, dq, lq)
+    Float = type(lp2)
+    UInt32 = dr.uint32_array_t(Float)
+    # every rule's points one after the other: node s, weight w and the rule they belong to
+    from .kernels import _aligned
+
+    # (aligned buffers: drjit writes a buffer's alignment into the kernel, kernels.py's _ALIGN)
+    nodes = Float(_aligned(np.concatenate([n for n, _ in rules])))
+    weights = Float(_aligned(np.concatenate([w for _, w in rules])))
+    rule_of = UInt32(_aligned(np.concatenate([np.full(len(n), k) for k, (n, _) in enumerate(rules)]), np.uint32))
+    per_piece = sum(len(n) for n, _ in rules)
+
+    def piece(m):  # (start, width) of the m-th piece of non-zero width
+        seen = dr.zeros(UInt32, 1)
+        start, width = dr.zeros(Float, 1), dr.zeros(Float, 1)
+        for a, w in pieces:  # trace-time loop over the four pieces
+            some = w != 0
+            hit = some & (seen == m)
+            start, width = dr.select(hit, a, start), dr.select(hit, w, width)
+            seen += dr.select(some, 1, 0)
+        return start, width
+
+    def cond(step, *totals):
+        return step < count * per_piece
+
+    def body(step, *totals):
+        m = step // per_piece
+        j = step - m * per_piece
+        a, width = piece(m)
+        s, w, k = dr.gather(Float, nodes, j), dr.gather(Float, weights, j), dr.gather(UInt32, rule_of, j)
+        x = dr.fma(dp, a + width * s, p0)
+        term = (w * width) * _inner(x, q0, dq, lq)
+        return (step + 1,) + tuple(dr.select(k == r, t + term, t) for r, t in enumerate(totals))
+
+    start = (dr.zeros(UInt32, dr.width(lp2)),) + tuple(dr.zeros(Float, dr.width(lp2)) for _ in rules)
+    totals = dr.while_loop(start, cond, body, label="contour_edge_pair")[1:]
     return [dr.select(used, t, 0.0) for t in totals]
 
 
@@ -245,20 +268,18 @@ def contour_form_factors(receivers: np.ndarray, sources: np.ndarray, *, points: 
         p0, q0 = corner(R, i), corner(S, j)
         return p0, corner(R, i + 1) - p0, q0, corner(S, j + 1) - q0
 
-    # the lanes grouped by how many of their four pieces have a width (about half of them do
-    # not): one launch per group, each tracing only the pieces it integrates
+    # how many of each lane's four pieces have a width (about half of them do not); the lanes
+    # sorted by it, so that the lanes of a vector loop over as many pieces
     count = _piece_count(*edges())
     dr.eval(count)
     count = count.numpy()
+    lanes = np.argsort(count, kind="stable")
     rules = [_graded_rule(points), _graded_rule(lower_points)]
-    terms = [np.zeros(active.size) for _ in rules]
-    for n_pieces in range(1, 5):  # a loop over the four group sizes
-        lanes = np.nonzero(count == n_pieces)[0]
-        if lanes.size:
-            values = _edge_pair(*edges(_index(lanes)), rules, n_pieces)
-            dr.eval(*values)
-            for t, v in zip(terms, values):
-                t[lanes] = v.numpy()
+    values = _edge_pair(*edges(_index(lanes)), rules, _index(count[lanes]))
+    dr.eval(*values)
+    terms = [np.empty(active.size) for _ in rules]
+    for t, v in zip(terms, values):
+        t[lanes] = v.numpy()
     owner = active // 16
     weight = dots.ravel()[active]
     sums = [np.bincount(owner, weight * t, minlength=n) for t in terms]
