@@ -281,8 +281,8 @@ def _door_gap(name, *, resolution, spp, noise, luminance_noise, quick):
                     "than room B. The reference is the portal path tracer (validation/portal.py; "
                     "Mitsuba's path leaves a CIEDE2000 of ~14 between two seeds at 4096 spp "
                     "here). Issue 16 found a door-gap room 16 % too dark; on this scene the default solver "
-                    "made room B 2.2x too bright (cluster links through the wall), now 3-10 % too dark (measured; "
-                    "see NOT_IN_QUICK_SUITE)."
+                    "made room B 2.2x too bright (cluster links through the wall); where it stands now is "
+                    "measured in benchmarks/RESULTS.md (see NOT_IN_QUICK_SUITE)."
                     + (" Quick variant." if quick else ""),
         resolution=resolution,
         reference_spp=spp,
@@ -502,8 +502,9 @@ NOT_IN_QUICK_SUITE = {
     "modern-hall-quick": "the hall's 57k patches take minutes to solve even clustered at eps 1e-2 "
                          "on 2 cores (335 s at eps 1e-3, measured), over the quick suite's 2-3 "
                          "minute budget. Run it with --case modern-hall-quick.",
-    "door-gap-quick": "hradio's default solver still fails it (issue 16), narrowly: luminance ratio 0.975, mean "
-                      "CIEDE2000 2.49 against 2.4 (solve seeds 1-3: 0.966 / 2.11, 0.997 / 1.88, 0.953 / 2.21; "
+    "door-gap-quick": "hradio's default solver still fails it (issue 16), narrowly: luminance ratio 0.978, mean "
+                      "CIEDE2000 2.43 against 2.4 (the doorgap3 branch alone: 0.975 / 2.49, solve seeds 1-3: "
+                      "0.966 / 2.11, 0.997 / 1.88, 0.953 / 2.21; "
                       "the solve's own seed-to-seed noise is ~1.4 CIEDE2000); the slit's jambs are too bright "
                       "on room B's side, lit through receiver clusters that lend them the visibility of the "
                       "wall faces beside them (benchmarks/RESULTS.md, doorgap3; the dense solver's excess, "
