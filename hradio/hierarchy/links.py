@@ -223,16 +223,6 @@ def shadow_fraction(node_vertices, receiver, source, facing, visibility, *, n_ra
     return H
 
 
-def midpoint_children(vertices: np.ndarray) -> np.ndarray:
-    """(n, 4, 3, 3) the four midpoint children of triangles (n, 3, 3), in the order of the links'
-    child columns: the corner children at vertices 0, 1, 2 (wound as their parent), then the
-    middle one."""
-    v0, v1, v2 = vertices[:, 0], vertices[:, 1], vertices[:, 2]
-    m01, m12, m20 = (v0 + v1) / 2, (v1 + v2) / 2, (v2 + v0) / 2
-    return np.stack([np.stack(c, axis=1) for c in ((v0, m01, m20), (m01, v1, m12), (m20, m12, v2), (m01, m12, m20))],
-                    axis=1)
-
-
 def _seen_by_children(pf, ps, H, node_vertices, receiver, source, visibility, *, n_rays: int, stream_offset: int):
     """The child columns of the partly visible links (0 < H < 1) times each child's own visible
     fraction (``n_rays`` rays per child: the receiver's children against the source, the receiver
@@ -246,9 +236,9 @@ def _seen_by_children(pf, ps, H, node_vertices, receiver, source, visibility, *,
     m = idx.size
     streams = CHILD_STREAMS + np.uint64(8) * (stream_offset + idx.astype(np.uint64))[:, None] + np.arange(4, dtype=np.uint64)
     whole_r, whole_s = np.repeat(V[receiver[idx]], 4, axis=0), np.repeat(V[source[idx]], 4, axis=0)
-    seen_r = visibility.pair_fraction(midpoint_children(V[receiver[idx]]).reshape(-1, 3, 3), whole_s, n_rays=n_rays,
+    seen_r = visibility.pair_fraction(child_triangles(V[receiver[idx]]).reshape(-1, 3, 3), whole_s, n_rays=n_rays,
                                       streams=streams.ravel()).reshape(m, 4)
-    seen_s = visibility.pair_fraction(whole_r, midpoint_children(V[source[idx]]).reshape(-1, 3, 3), n_rays=n_rays,
+    seen_s = visibility.pair_fraction(whole_r, child_triangles(V[source[idx]]).reshape(-1, 3, 3), n_rays=n_rays,
                                       streams=(streams + np.uint64(4)).ravel()).reshape(m, 4)
     pf, ps = pf.copy(), ps.copy()
     for w, seen in ((pf, seen_r), (ps, seen_s)):
