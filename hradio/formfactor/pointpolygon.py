@@ -31,12 +31,19 @@ def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.einsum("...k,...k->...", a, b)
 
 
-def edge_terms(a: np.ndarray, b: np.ndarray, normal: np.ndarray) -> np.ndarray:
-    """``n . (b x a) / |b x a| * angle(a, b)``: one edge's share of ``2 pi F`` (0 for a = b)."""
+def _edge_vector(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(b x a, angle(a, b) / |b x a|) of one edge seen from the point (0 for a = b): their
+    product is the edge's share of ``2 pi Phi``, Phi the irradiance vector."""
     c = np.cross(b, a)
     s = np.linalg.norm(c, axis=-1)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(s > 0.0, np.arctan2(s, _dot(a, b)) / s, 0.0)
+    return c, ratio
+
+
+def edge_terms(a: np.ndarray, b: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """``n . (b x a) / |b x a| * angle(a, b)``: one edge's share of ``2 pi F`` (0 for a = b)."""
+    c, ratio = _edge_vector(a, b)
     return _dot(normal, c) * ratio
 
 
@@ -105,11 +112,7 @@ def irradiance_vector(points, triangles) -> np.ndarray:
     R = tri - x[:, None, :]
     phi = np.zeros_like(x)
     for k in range(3):  # the three edges
-        a, b = R[:, k], R[:, (k + 1) % 3]
-        c = np.cross(b, a)
-        s = np.linalg.norm(c, axis=-1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = np.where(s > 0.0, np.arctan2(s, _dot(a, b)) / s, 0.0)
+        c, ratio = _edge_vector(R[:, k], R[:, (k + 1) % 3])
         phi += c * ratio[:, None]
     front = _dot(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), x - tri[:, 0]) > 0
     return np.where(front[:, None], phi / (2.0 * np.pi), 0.0)
