@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..hierarchy.nodes import splittable
 from ..segments import segment_arange
 from .links import ClusterLinks, cluster_index
 from .octree import reduce_ranges
@@ -276,12 +277,9 @@ class ClusterRefinement:
         if split is None or not SPLIT_ELEMENT_ENDS:
             return none, none
         rc, sc = L.receiver < 0, L.source < 0
-
-        def splittable(ids):
-            return nodes.areas[np.maximum(ids, 0)] / 4.0 >= (0.0 if min_area is None else min_area) * (1 - 1e-9)
-
-        return (rc & ~sc & (d <= ADMISSIBILITY * r_S) & splittable(L.source),
-                sc & ~rc & (d <= ADMISSIBILITY * r_R) & splittable(L.receiver))
+        may_split = splittable(nodes.areas, min_area)
+        return (rc & ~sc & (d <= ADMISSIBILITY * r_S) & may_split[np.maximum(L.source, 0)],
+                sc & ~rc & (d <= ADMISSIBILITY * r_R) & may_split[np.maximum(L.receiver, 0)])
 
     def _redraw(self, L: ClusterLinks, mask, nodes) -> None:
         """The transport visibility of the kept links ``L[mask]`` drawn again, in place, from

@@ -24,6 +24,13 @@ from ..scene import Scene
 from .tree import ElementTree
 
 
+def splittable(areas, min_area: float | None) -> np.ndarray:
+    """Whether nodes of ``areas`` [m^2] may be split: their children (a quarter of the area
+    each) are no smaller than ``min_area`` (to rounding; None: no bound). The one rule for the
+    element oracle and the cluster oracle's element ends."""
+    return np.asarray(areas) / 4.0 >= (0.0 if min_area is None else min_area) * (1 - 1e-9)
+
+
 def _concat_elements(a: Elements, b: Elements) -> Elements:
     return Elements(*(np.concatenate([getattr(a, f.name), getattr(b, f.name)]) for f in dataclasses.fields(Elements)))
 

@@ -47,7 +47,7 @@ import time
 import numpy as np
 
 from .links import LINK_QUADRATURE, Links, evaluate_links, shadow_fraction
-from .nodes import Hierarchy
+from .nodes import Hierarchy, splittable
 
 #: A hidden link (all its shadow rays blocked) is stored but never evaluated again, about an
 #: eighth of a live link's bytes: it counts as this fraction of a link against the link count
@@ -285,7 +285,7 @@ class Refinement:
         the children of the end they split. Returns the number of links refined, or None when
         the round is over (nothing refined and no cluster link opened)."""
         h, links = self.h, self.links
-        can_split = h.nodes.areas / 4.0 >= self.min_area * (1 - 1e-9)
+        can_split = splittable(h.nodes.areas, self.min_area)
         refine, split_rcv = self.oracle(links, h.nodes.areas, h.nodes.reflectance, h.Bx, h.spread, eps=self.eps,
                                         total_power=self.total_power, can_split=can_split, n_rays=self.n_rays,
                                         total_area=self.total_area, receiver_weight=self._weights())
