@@ -159,7 +159,7 @@ class SamplePopulation:
 
 class ClusterSampling:
     """Geometry and visibility of link ends (part of :class:`hradio.clusters.Clustering`:
-    needs ``ct``, ``rng``, ``n_rays``, ``visibility`` and ``_sampling_cdf``; the source end's
+    needs ``ct``, ``rng``, ``n_rays``, ``visibility``, ``patch_cluster`` and ``_sampling_cdf``; the source end's
     ``_source_cdf`` is set by :meth:`weigh_sources`)."""
 
     def weigh_sources(self, nodes, B, leaves=None, leaf_weight=None) -> None:
@@ -200,10 +200,7 @@ class ClusterSampling:
         for level in range(1, int(ct.level.max()) + 1):  # top-down, a loop over tree levels
             idx = np.nonzero(ct.level == level)[0]
             scale[idx] = np.where(mean[idx] > 0, mean[idx], scale[ct.parent[idx]])
-        # the leaf clusters (their children are patches) partition the cluster order
-        leaf = np.nonzero(ct.child_ids[ct.child_ptr[:-1]] >= 0)[0]
-        leaf = leaf[np.argsort(ct.start[leaf])]
-        owner = np.repeat(leaf, ct.stop[leaf] - ct.start[leaf])  # the leaf cluster at each position
+        owner = self.patch_cluster[ct.order]  # the leaf cluster at each position of the cluster order
         if first is None:
             return scale[owner]
         return scale[np.repeat(owner, np.diff(first))]
