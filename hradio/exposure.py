@@ -110,6 +110,7 @@ class Exposure:
         v = np.asarray(scene.vertices, dtype=np.float32).astype(np.float64)
         #: (n_triangles * 3,) float32 winding normals (unnormalised), the side a ray hits
         self.face_normals = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]).astype(np.float32).ravel()
+        self._tables = None  # the tables above as drjit arrays, uploaded once (:meth:`_device_tables`)
         self.rays_traced = 0
         self.any_inside = bool(self.inside.any())
 
@@ -188,7 +189,7 @@ class Exposure:
             dr.eval(count)
             return 1.0 - count.numpy().astype(np.float64) / m
         # the side that the ray hits is a patch (its radiosity side faces the ray's origin)
-        carries = mi.Bool(np.ascontiguousarray(self.carries.ravel()))
+        carries = self._device_tables()[2]
         patch = hit & dr.gather(mi.Bool, carries, prim * 2 + dr.select(back, mi.UInt32(1), mi.UInt32(0)), hit)
         seen = dr.zeros(mi.Float, k)
         weight = dr.select(patch & ~buried, 1.0, 0.0)
@@ -199,18 +200,29 @@ class Exposure:
         exposed_n = m - count.numpy().astype(np.float64)
         return np.where(exposed_n > 0, seen.numpy() / np.where(exposed_n > 0, exposed_n, 1.0), 1.0)
 
+    def _device_tables(self):
+        """(winding normals, inside backs, carrying sides) as drjit arrays, uploaded on first use
+        (once per sampler, not per batch and per probe batch)."""
+        import mitsuba as mi
+
+        if self._tables is None:
+            self._tables = (mi.Float(self.face_normals), mi.Bool(np.ascontiguousarray(self.inside[:, 1])),
+                            mi.Bool(np.ascontiguousarray(self.carries.ravel())))
+        return self._tables
+
     def _inside_hit(self, ray):
         """(preliminary hit, whether the ray hits a back side, whether that side is the inside
         of a solid) of ``ray``."""
         import drjit as dr
         import mitsuba as mi
 
+        face_normals, inside, _ = self._device_tables()
         si = self.visibility.mi_scene.ray_intersect_preliminary(ray)
         hit = si.is_valid()
         prim = dr.select(hit, si.prim_index, 0)
-        normal = dr.gather(mi.Vector3f, mi.Float(self.face_normals), prim, hit)  # one mesh: prim = triangle
+        normal = dr.gather(mi.Vector3f, face_normals, prim, hit)  # one mesh: prim = triangle
         back = hit & (dr.dot(normal, ray.d) > 0)
-        inside_back = dr.gather(mi.Bool, mi.Bool(np.ascontiguousarray(self.inside[:, 1])), prim, hit)
+        inside_back = dr.gather(mi.Bool, inside, prim, hit)
         return si, back, back & inside_back
 
     def _enclosed(self, origin, normal, inside, stream, sub, m, round_):
