@@ -87,10 +87,14 @@ class ClusterTransfer:
     ``patch_cluster`` and :meth:`~hradio.clusters.links.ClusterSampling._ends`)."""
 
     def _cluster_sums(self, values):
-        """Sums of per-patch ``values`` (n_patches, ...) over every cluster's patch range."""
-        v = values[self.ct.order]
-        cs = np.concatenate([np.zeros((1,) + v.shape[1:]), np.cumsum(v, axis=0)])
-        return cs[self.ct.stop] - cs[self.ct.start]
+        """Sums of per-patch ``values`` (n_patches, ...) over every cluster's patch range: running
+        sums in cluster order, differenced at the ranges' ends (one series per trailing entry,
+        each series contiguous: the same sums as over the rows, faster)."""
+        series = np.ascontiguousarray(values.reshape(len(values), -1).T).take(self.ct.order, axis=1)
+        cs = np.zeros((len(series), series.shape[1] + 1))
+        np.cumsum(series, axis=1, out=cs[:, 1:])
+        sums = cs[:, self.ct.stop] - cs[:, self.ct.start]
+        return np.ascontiguousarray(sums.T).reshape((len(self.ct.stop),) + values.shape[1:])
 
     def powers(self, nodes, B):
         """Exitant power [W] (n_clusters, 3) of every cluster: sum over its patches of A B."""
@@ -205,14 +209,14 @@ class ClusterTransfer:
             M = self.moments(nodes, B)  # (clusters, 3 channels, 3)
             # the isotropic part per cluster, then per link (the same values, fewer of them)
             iso = np.maximum(self.powers(nodes, B) - np.sqrt(np.einsum("mcj,mcj->mc", M, M)), 0.0) / (4 * np.pi)
-            towards = np.maximum(-np.einsum("mcj,mj->mc", M[ci], w[cs_]), 0.0)  # M . (-w)
-            I[cs_] = iso[ci] + towards / np.pi
+            # (take along axis 0: the rows of X[ci], without fancy indexing's cost per row)
+            towards = np.maximum(-np.einsum("mcj,mj->mc", M.take(ci, axis=0), w[cs_]), 0.0)  # M . (-w)
+            I[cs_] = iso.take(ci, axis=0) + towards / np.pi
         if exact and g["exact_src"] is not None:  # small source clusters: patch by patch
             link, patch, coef, which = g["exact_src"]
-            Bp = B[patch]
-            for c in range(3):
-                I[which, c] = np.bincount(link, weights=coef * Bp[:, c], minlength=links.n_links)[which]
-        I[~cs_] = (B if Bx is None else Bx)[g["src_element"]] * g["src_factor"][:, None]
+            for c in range(3):  # channel by channel: 1-d takes, not (n, 3) row copies
+                I[which, c] = np.bincount(link, weights=coef * B[:, c].take(patch), minlength=links.n_links)[which]
+        I[~cs_] = (B if Bx is None else Bx).take(g["src_element"], axis=0) * g["src_factor"][:, None]
         Phi = (1.0 / (g["d"] * g["d"]) if unit_visibility else g["inv_d2"])[:, None] * I
         return Phi, w, g["d"], g["cr"], g["r_R"], g["a_R"], g["r_S"]
 
@@ -262,15 +266,17 @@ class ClusterTransfer:
         Phi, w, d, cr, r_R, a_R, _ = self._transfer(L, nodes, B, Bx, exact=True)
         g = self._geometry(L, nodes)
         e, cosr = g["rcv_element"], g["cos_r"]
-        Phi_e = Phi[~cr]
-        for c in range(3):
-            H[:, c] += np.bincount(e, weights=Phi_e[:, c] * cosr, minlength=n_nodes)
+        if "rcv_element_links" not in g:
+            g["rcv_element_links"] = np.flatnonzero(~cr)
+        for c in range(3):  # channel by channel: 1-d takes, not (n, 3) row copies
+            H[:, c] += np.bincount(e, weights=Phi[:, c].take(g["rcv_element_links"]) * cosr, minlength=n_nodes)
         if g["exact_rcv"] is not None:  # small receiver clusters: each patch its own cosine
             link, patch, scale, _ = g["exact_rcv"]
-            scale = scale * (1.0 if exposure is None else exposure[patch])
-            Phi_p = Phi[link]
+            if g.get("exact_rcv_exposure", (False,))[0] is not exposure:  # the sweeps pass the same array
+                g["exact_rcv_exposure"] = (exposure, scale * (1.0 if exposure is None else exposure[patch]))
+            scale = g["exact_rcv_exposure"][1]
             for c in range(3):
-                H[:, c] += np.bincount(patch, weights=scale * Phi_p[:, c], minlength=n_nodes)
+                H[:, c] += np.bincount(patch, weights=scale * Phi[:, c].take(link), minlength=n_nodes)
         cr = g["sh2"]  # the other cluster receivers go through the second-order expansion
         if cr.any():
             (order, first, owner), basis, patch_basis = self._receiver_basis(L, nodes)

@@ -29,8 +29,8 @@ def exposed_areas(h: Hierarchy) -> np.ndarray:
 def push(h: Hierarchy, H):
     """Push in place: every node adds its share of what its ancestors gathered; returns H."""
     t = h.tree
-    for idx in h.levels()[1:]:
-        H[idx] += h.push_weight[idx, None] * H[t.parent[idx]]
+    for idx in h.levels()[1:]:  # take along axis 0: the parents' rows without fancy indexing's cost a row
+        H[idx] += h.push_weight[idx, None] * H.take(t.parent[idx], axis=0)
     return H
 
 
@@ -47,11 +47,13 @@ def pull(h: Hierarchy, B, Bx, *, spread=True):
         if not up.size:
             continue
         Ak, Wk = A[kids][..., None], W[kids]
-        B[up] = (Ak * B[kids]).sum(axis=1) / np.where(A[up] > 0, A[up], 1.0)[:, None]
+        # the children's rows by take along axis 0 (the same (m, 4, 3) arrays as X[kids], faster)
+        B[up] = (Ak * B.take(kids, axis=0)).sum(axis=1) / np.where(A[up] > 0, A[up], 1.0)[:, None]
         Wu = W[up][:, None]
-        Bx[up] = np.where(Wu > 0, (Wk[..., None] * Bx[kids]).sum(axis=1) / np.where(Wu > 0, Wu, 1.0), B[up])
-        lo[up] = lo[kids].min(axis=1)
-        hi[up] = hi[kids].max(axis=1)
+        Bx[up] = np.where(Wu > 0, (Wk[..., None] * Bx.take(kids, axis=0)).sum(axis=1) / np.where(Wu > 0, Wu, 1.0),
+                          B.take(up, axis=0))
+        lo[up] = lo.take(kids, axis=0).min(axis=1)
+        hi[up] = hi.take(kids, axis=0).max(axis=1)
     if spread:
         h.spread = np.where(np.isfinite(hi - lo), hi - lo, 0.0)
     return B, Bx

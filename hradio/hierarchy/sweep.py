@@ -27,13 +27,13 @@ def closed_irradiance(h: Hierarchy, H: np.ndarray, extra: np.ndarray | None) -> 
     """The leaves' rows of ``H`` (n_nodes, C), the element links' pushed irradiance, scaled by
     the closure (:func:`~hradio.hierarchy.closure.set_closure`, where it is set for this tree),
     plus the cluster links' ``extra`` (n_nodes, C, pushed in place) scaled by theirs; returns H."""
-    leaf = h.tree.first_child < 0
+    leaf = np.flatnonzero(h.tree.first_child < 0)  # rows by take along axis 0: faster than a mask's
     closure = h.closure if h.closure is not None and h.closure.shape[1] == h.tree.n_nodes else None
     if closure is not None:
-        H[leaf] *= closure[0, leaf, None]
+        H[leaf] = H.take(leaf, axis=0) * closure[0, leaf, None]
     if extra is not None:  # pushed in place: the cluster gather made it for this sweep
         Hc = push(h, extra)
-        H[leaf] += Hc[leaf] * (1.0 if closure is None else closure[1, leaf, None])
+        H[leaf] = H.take(leaf, axis=0) + Hc.take(leaf, axis=0) * (1.0 if closure is None else closure[1, leaf, None])
     return H
 
 
@@ -58,15 +58,15 @@ def sweep(h: Hierarchy, links: Links, extra: np.ndarray | None = None, probe=Non
         # the max over channels)
         h.closure_stats = close(h, links, H[:, 3:], cluster)
         H = H[:, :3]
-    leaf = t.first_child < 0
+    leaf = np.flatnonzero(t.first_child < 0)  # rows by take along axis 0: faster than a mask's
     H = closed_irradiance(h, H, extra)
     h.ensure_direct()
-    H[leaf] += h.direct[leaf]
+    H_leaf = H.take(leaf, axis=0) + h.direct.take(leaf, axis=0)
     e = h.exposure
-    E, rho = h.nodes.emission, h.nodes.reflectance
+    E, rho = h.nodes.emission.take(leaf, axis=0), h.nodes.reflectance.take(leaf, axis=0)
     B = np.zeros((n, 3))
     Bx = np.zeros((n, 3))
-    B[leaf] = E[leaf] + rho[leaf] * H[leaf]
+    B[leaf] = E + rho * H_leaf
     el = e[leaf, None]
-    Bx[leaf] = E[leaf] + rho[leaf] * H[leaf] / np.where(el > 0, el, 1.0)
+    Bx[leaf] = E + rho * H_leaf / np.where(el > 0, el, 1.0)
     return B, Bx

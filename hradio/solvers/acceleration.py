@@ -80,8 +80,12 @@ class Anderson:
             self._dg.pop(0)
         if not self._df:
             return self._clip(gx.copy())
-        dF = np.stack(self._df, axis=1)
-        dG = np.stack(self._dg, axis=1)
+        # dF column-major: the least-squares solver copies its matrix into column-major order,
+        # column by column, which is then a contiguous copy (the same values, so the same gamma)
+        dF = np.empty((len(f), len(self._df)), order="F")
+        for j, column in enumerate(self._df):  # over the history (at most depth columns)
+            dF[:, j] = column
+        dG = np.stack(self._dg, axis=1)  # row-major: dG @ gamma sums each row's products as before
         gamma = np.linalg.lstsq(dF, f, rcond=RCOND)[0]
         return self._clip(gx - dG @ gamma)
 
