@@ -33,6 +33,7 @@ from __future__ import annotations
 import numpy as np
 
 from .backend import ensure_variant
+from .device_arrays import flat_upload
 from .glass import glass_of
 from .scene import Scene
 
@@ -220,8 +221,7 @@ class Visibility:
         ray from one upload of ``node_vertices`` (m, 3, 3) instead of two arrays of pairs."""
         import mitsuba as mi
 
-        V = np.ascontiguousarray(np.asarray(node_vertices, dtype=np.float32).reshape(-1))
-        flat = mi.Float(_upload(V, np.float32))
+        flat = flat_upload(node_vertices, mi.Float, np.float32)  # once per node array (hradio.device_arrays)
         receiver = np.asarray(receiver, dtype=np.uint32)
         source = np.asarray(source, dtype=np.uint32)
 
@@ -242,9 +242,8 @@ class Visibility:
         numpy made and rounded them), not uploaded as (4 n, 3, 3) arrays."""
         import mitsuba as mi
 
-        V = np.asarray(node_vertices)
-        whole = mi.Float(_upload(V.reshape(-1), np.float32))
-        exact = mi.Float64(_upload(V.reshape(-1), np.float64))
+        # once per node array (hradio.device_arrays)
+        whole, exact = flat_upload(node_vertices, mi.Float, np.float32), flat_upload(node_vertices, mi.Float64, np.float64)
         split, kept = (source, receiver) if split_source else (receiver, source)
         split = np.repeat(np.asarray(split, dtype=np.uint32), 4)
         kept = np.repeat(np.asarray(kept, dtype=np.uint32), 4)

@@ -59,3 +59,35 @@ def test_acceleration_option_is_checked():
     tris = [t for q in box_quads((1.0, 1.0, 1.0)).values() for t in quad_triangles(q)]
     with pytest.raises(ValueError, match="acceleration"):
         hradio.solve(array_scene(tris, 0.5, 1.0), method="hierarchical", acceleration="chebyshev")
+
+
+def test_mixed_steps_are_the_least_squares_steps_of_the_stacked_history():
+    """Walker & Ni (2011) Algorithm AA: x_{k+1} = g(x_k) - dG gamma, gamma = argmin ||f_k - dF gamma||.
+    The mixer hands the least-squares solver its history column-major (LAPACK copies the matrix
+    into column-major order whatever its layout, so the solution is the same); its iterates are
+    those of the formula with numpy's lstsq on np.stack(history, axis=1), bit for bit, on a
+    linear fixed point that never restarts (residuals fall every sweep: checked)."""
+    from hradio.solvers.acceleration import RCOND
+
+    rng = np.random.default_rng(2)
+    n, depth = 400, 3
+    M = rng.random((n, n))
+    M *= 0.99 / M.sum(axis=1, keepdims=True)
+    b = rng.random(n)
+    mixer = Anderson(depth=depth)
+    x, fs, gs, norms = b.copy(), [], [], []
+    for _ in range(12):
+        gx = M @ x + b
+        fs.append(gx - x)
+        gs.append(gx)
+        norms.append(np.linalg.norm(fs[-1]))
+        mixed = mixer.step(x, gx)
+        expected = gx  # the first step: no history yet
+        if len(fs) > 1:
+            last = range(max(0, len(fs) - 1 - depth), len(fs) - 1)  # the last depth differences
+            dF = np.stack([fs[j + 1] - fs[j] for j in last], axis=1)
+            dG = np.stack([gs[j + 1] - gs[j] for j in last], axis=1)
+            expected = gx - dG @ np.linalg.lstsq(dF, fs[-1], rcond=RCOND)[0]
+        assert np.array_equal(mixed, expected)
+        x = mixed
+    assert mixer.restarts == 0 and all(b < a for a, b in zip(norms, norms[1:]))

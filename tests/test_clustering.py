@@ -493,3 +493,22 @@ def test_a_large_emitter_is_split_for_the_small_cluster_below_it():
         A = sol.element_areas[upper]
         ratios.append(float((A * sol.radiosity[upper, 0]).sum() / A.sum()) / 0.5 / expected)
     assert abs(np.mean(ratios) - 1.0) < 0.03, ratios
+
+
+def test_cluster_sums_are_the_running_sums_over_the_rows_bit_for_bit():
+    """ClusterTransfer._cluster_sums (a cluster's sum over its patch range) runs one contiguous
+    running sum per trailing entry; numpy's running sum over the rows of the (n, 3, 3) moments
+    adds the same values in the same order, so the sums are equal bit for bit, for powers
+    (n, 3) and moments (n, 3, 3) alike."""
+    from hradio.clusters import Clustering
+
+    scene = hradio.load_scene(SCENES / "cornell-box.xml")
+    p = patches_of(scene)
+    el = make_elements(scene, p, np.arange(p.n_patches), np.zeros(p.n_patches, int), np.zeros((p.n_patches, 3), int))
+    ct = build_clusters(el.vertices, el.areas, el.normals, leaf_size=2)
+    cl = Clustering(ct, p.n_patches, None, 1, 0)
+    rng = np.random.default_rng(4)
+    for shape in ((p.n_patches, 3), (p.n_patches, 3, 3)):
+        values = rng.lognormal(size=shape)
+        running = np.concatenate([np.zeros((1,) + shape[1:]), np.cumsum(values[ct.order], axis=0)])
+        assert np.array_equal(cl._cluster_sums(values), running[ct.stop] - running[ct.start])

@@ -34,6 +34,7 @@ import dataclasses
 import numpy as np
 
 from ..backend import ensure_variant
+from ..device_arrays import flat_upload
 from ..formfactor.kernels import _aligned
 
 
@@ -136,9 +137,8 @@ def _normal(normals, node, Float):
 
 
 def _upload(node_vertices, node_normals):
-    mi = _types()
-    return (mi.Float64(_aligned(node_vertices, np.float64).reshape(-1)),
-            mi.Float64(_aligned(node_normals, np.float64).reshape(-1)))
+    mi = _types()  # once per node array (hradio.device_arrays)
+    return flat_upload(node_vertices, mi.Float64, np.float64), flat_upload(node_normals, mi.Float64, np.float64)
 
 
 def end_points(end: EndSamples, k: int, node_vertices, node_normals) -> tuple[np.ndarray, np.ndarray]:

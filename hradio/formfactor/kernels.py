@@ -72,6 +72,7 @@ import warnings
 import numpy as np
 
 from ..backend import ensure_variant
+from ..device_arrays import flat_upload
 from ..errors import HradioWarning
 from ..registry import check_choice
 from .contour import contour_form_factors
@@ -249,19 +250,18 @@ def node_child_form_factors(node_vertices, node_normals, receiver, source) -> tu
     """
     import drjit as dr
 
-    V = _as_triangles(node_vertices, "node_vertices")
-    N = np.asarray(node_normals, dtype=np.float64).reshape(-1, 3)
     receiver = np.asarray(receiver, dtype=np.int64).ravel()
     source = np.asarray(source, dtype=np.int64).ravel()
     n = receiver.shape[0]
+    Float, _ = _types()
+    flat = _node_corners(node_vertices, Float)
     if n == 0:
         return np.zeros((0, 4)), np.zeros((0, 4))
-    Float, _ = _types()
-    flat = Float(_aligned(V.reshape(-1)))
     ri, si = _index(receiver), _index(source)
     r0, r1, r2 = _gathered(flat, ri, 3)
     s0, s1, s2 = _gathered(flat, si, 3)
-    nr = dr.normalize(_gathered(Float(_aligned(N.reshape(-1))), ri, 1)[0])
+    normals = flat_upload(node_normals, Float, np.float64, check=lambda a: np.reshape(a, (-1, 3)))
+    nr = dr.normalize(_gathered(normals, ri, 1)[0])
     cross_s = dr.cross(s1 - s0, s2 - s0)
     a, b = 2.0 / 3.0, 1.0 / 6.0
     points = [r0 * a + r1 * b + r2 * b, r0 * b + r1 * a + r2 * b, r0 * b + r1 * b + r2 * a, (r0 + r1 + r2) / 3.0]
@@ -372,6 +372,12 @@ def _as_triangles(a, name: str) -> np.ndarray:
     return arr
 
 
+def _node_corners(node_vertices, Float):
+    """The nodes' corners (m, 3, 3) float64 as one flat ``Float`` upload, checked
+    (:func:`_as_triangles`) and made once per node array (:func:`hradio.device_arrays.flat_upload`)."""
+    return flat_upload(node_vertices, Float, np.float64, check=lambda a: _as_triangles(a, "node_vertices"))
+
+
 def _rule_average(receiver_corners, source_corners, rule: TriangleRule):
     """Rule average of F_dA->s over receiver triangles: (high, low) numpy float64 arrays."""
     import drjit as dr
@@ -472,7 +478,9 @@ def node_form_factors_with_error(node_vertices, receiver, source, **options) -> 
     import drjit as dr
     import mitsuba as mi
 
-    V = _as_triangles(node_vertices, "node_vertices")
+    Float, _ = _types()
+    flat = _node_corners(node_vertices, Float)
+    V = np.asarray(node_vertices, dtype=np.float64)  # checked by _node_corners
     receiver = np.asarray(receiver, dtype=np.int64).ravel()
     source = np.asarray(source, dtype=np.int64).ravel()
     if receiver.shape != source.shape:
@@ -483,8 +491,6 @@ def node_form_factors_with_error(node_vertices, receiver, source, **options) -> 
             raise ValueError(f"{name} indices must lie in [0, {m}) (rows of node_vertices)")
     if receiver.size == 0:  # no pairs: nothing to launch (drjit cannot gather from empty arrays)
         return np.zeros(0), np.zeros(0)
-    Float, _ = _types()
-    flat = Float(_aligned(V.reshape(-1)))
     ends = (_index(receiver), _index(source))
 
     def corners_at(index=None):
