@@ -24,6 +24,7 @@ import dataclasses
 
 import numpy as np
 
+from .device_arrays import flat_upload
 from .segments import run_starts, segment_arange
 
 #: Entries one kernel lane sums: long rows (a leaf of the final gather gathers thousands of
@@ -102,8 +103,12 @@ class SparseRows:
         return np.bincount(self.columns, weights=self.weights * np.repeat(u, self.row_lengths),
                            minlength=self.n_columns).astype(np.float64, copy=False)
 
-    def apply(self, x: np.ndarray) -> np.ndarray:
-        """(n_rows, C) float64 y = M x for ``x`` (n_columns, C) float64, one drjit kernel."""
+    def apply(self, x: np.ndarray, *, scale: np.ndarray | None = None) -> np.ndarray:
+        """(n_rows, C) float64 y = M x for ``x`` (n_columns, C) float64, one drjit kernel;
+        ``scale`` (n_rows,) float64 (default none): every row's sums times its factor, in the
+        same kernel where no row is cut into chunks (the same products as ``y * scale[:, None]``
+        after it, which is what it does otherwise). Keep ``scale`` one array while its values
+        hold: it is uploaded once (:func:`hradio.device_arrays.flat_upload`)."""
         import drjit as dr
         import mitsuba as mi
 
@@ -132,12 +137,20 @@ class SparseRows:
         n_lanes = dr.width(lane)
         acc = tuple(dr.zeros(mi.Float64, n_lanes) for _ in range(C))
         acc = dr.while_loop((i, end) + acc, cond, body, label="sparse_rows")[2:]
+        if scale is not None and n_lanes == n_rows:  # a lane a row: scale the sums in the kernel
+            factor = dr.gather(mi.Float64, flat_upload(scale, mi.Float64, np.float64), lane)
+            acc = tuple(a * factor for a in acc)
         out = dr.zeros(mi.Float64, n_lanes * C)  # (lanes, C) row-major, written by the same kernel
         for c, a in enumerate(acc):
             dr.scatter(out, a, lane * C + c)
         dr.eval(out)
         partial = out.numpy().reshape(n_lanes, C)  # a writable view of the kernel's output
-        return np.add.reduceat(partial, chunk_of_row, axis=0) if n_lanes > n_rows else partial
+        if n_lanes == n_rows:
+            return partial
+        y = np.add.reduceat(partial, chunk_of_row, axis=0)
+        if scale is not None:
+            y *= scale[:, None]
+        return y
 
     def _on_device(self):
         """(chunk starts with the end appended, columns, weights, first chunk of every row) as

@@ -105,3 +105,16 @@ def test_gather_after_the_final_gather_equals_its_numpy_version(monkeypatch):
     np.testing.assert_allclose(H, irradiance_reference(h, links, Bx), rtol=1e-12, atol=1e-12 * np.abs(H).max())
     w = np.where(leaf, rng.random(h.tree.n_nodes), 0.0)
     np.testing.assert_allclose((outgoing(h, links, w) * x[:, 0])[leaf].sum(), (w * H[:, 0])[leaf].sum(), rtol=1e-12)
+
+
+@pytest.mark.parametrize("longest", [4, 3 * CHUNK])
+def test_scaled_row_sums_are_the_row_sums_times_the_scale_bit_for_bit(longest):
+    """apply(x, scale=s) is apply(x) * s[:, None] bit for bit: one IEEE product of the same
+    row sum, made in the kernel when no row is cut into chunks (rows of at most 4 entries, as
+    the gather's source map) and after the chunks' sums otherwise (rows up to 3 CHUNK)."""
+    rng = np.random.default_rng(5)
+    counts = rng.integers(0, longest + 1, 200)
+    columns = rng.integers(0, 300, counts.sum()).astype(np.int32)
+    M = SparseRows(None, np.cumsum(counts) - counts, columns, rng.random(counts.sum()).astype(np.float32), 300)
+    x, scale = rng.standard_normal((300, 3)), rng.lognormal(size=200)
+    assert np.array_equal(M.apply(x, scale=scale), M.apply(x) * scale[:, None])

@@ -150,9 +150,12 @@ def _irradiance(h: Hierarchy, links: Links, Bx, *, reference: bool):
     n = h.tree.n_nodes
     Bx = h.Bx if Bx is None else Bx
     plan = gather_plan(h, links)
-    # c_l = F_l S_l, every channel (and probe column) at once
-    contrib = plan.source.apply_reference(Bx) if reference else plan.source.apply(Bx)
-    contrib *= plan.form_factor[:, None]
+    # c_l = F_l S_l, every channel (and probe column) at once (the kernel's sums times F_l in it)
+    if reference:
+        contrib = plan.source.apply_reference(Bx)
+        contrib *= plan.form_factor[:, None]
+    else:
+        contrib = plan.source.apply(Bx, scale=plan.form_factor)
     H = np.zeros((n, Bx.shape[1]))
     for part in (plan.receive, plan.final):
         if part is not None:  # the final gather's pairs: one row per leaf, its pairs leaf-major
