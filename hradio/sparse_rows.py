@@ -118,6 +118,8 @@ class SparseRows:
         n_rows, C = self.n_rows, x.shape[1]
         if x.shape[0] != self.n_columns:
             raise ValueError(f"SparseRows.apply: x has {x.shape[0]} rows, the matrix {self.n_columns} columns")
+        if scale is not None and np.shape(scale) != (n_rows,):
+            raise ValueError(f"SparseRows.apply: scale of shape {np.shape(scale)} for {n_rows} rows")
         if not self.n_entries or not n_rows:
             return np.zeros((n_rows, C))
         chunk_starts, columns, weights, chunk_of_row = self._on_device()

@@ -118,3 +118,5 @@ def test_scaled_row_sums_are_the_row_sums_times_the_scale_bit_for_bit(longest):
     M = SparseRows(None, np.cumsum(counts) - counts, columns, rng.random(counts.sum()).astype(np.float32), 300)
     x, scale = rng.standard_normal((300, 3)), rng.lognormal(size=200)
     assert np.array_equal(M.apply(x, scale=scale), M.apply(x) * scale[:, None])
+    with pytest.raises(ValueError, match="scale of shape"):  # one factor a row, or a clear error
+        M.apply(x, scale=scale[:-1])
