@@ -243,7 +243,8 @@ class Visibility:
         import mitsuba as mi
 
         # once per node array (hradio.device_arrays)
-        whole, exact = flat_upload(node_vertices, mi.Float, np.float32), flat_upload(node_vertices, mi.Float64, np.float64)
+        whole = flat_upload(node_vertices, mi.Float, np.float32)
+        exact = flat_upload(node_vertices, mi.Float64, np.float64)
         split, kept = (source, receiver) if split_source else (receiver, source)
         split = np.repeat(np.asarray(split, dtype=np.uint32), 4)
         kept = np.repeat(np.asarray(kept, dtype=np.uint32), 4)

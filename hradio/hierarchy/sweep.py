@@ -30,10 +30,11 @@ def closed_irradiance(h: Hierarchy, H: np.ndarray, extra: np.ndarray | None) -> 
     leaf = np.flatnonzero(h.tree.first_child < 0)  # rows by take along axis 0: faster than a mask's
     closure = h.closure if h.closure is not None and h.closure.shape[1] == h.tree.n_nodes else None
     if closure is not None:
-        H[leaf] = H.take(leaf, axis=0) * closure[0, leaf, None]
+        H[leaf] = H.take(leaf, axis=0) * closure[0].take(leaf)[:, None]
     if extra is not None:  # pushed in place: the cluster gather made it for this sweep
         Hc = push(h, extra)
-        H[leaf] = H.take(leaf, axis=0) + Hc.take(leaf, axis=0) * (1.0 if closure is None else closure[1, leaf, None])
+        scale = 1.0 if closure is None else closure[1].take(leaf)[:, None]
+        H[leaf] = H.take(leaf, axis=0) + Hc.take(leaf, axis=0) * scale
     return H
 
 
