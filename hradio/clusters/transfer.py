@@ -284,11 +284,11 @@ class ClusterTransfer:
             # irradiance at normal n from flux f along w: f max(n . w, 0) in the second-order
             # expansion; summed over a cluster's links (sorted by cluster): coefficients of 1, n, n n
             coef = np.zeros((m, 3, basis.shape[1]))
-            flux = Phi[cr][order]
+            flux = Phi[cr].take(order, axis=0)
             for c in range(3):  # colour channels
                 coef[owner, c] = np.add.reduceat(flux[:, c, None] * basis, first, axis=0)
             coef = self.ct.push_down(coef)  # down the cluster levels
-            Hp = np.maximum(np.einsum("pcq,pq->pc", coef[self.patch_cluster], patch_basis), 0.0)
+            Hp = np.maximum(np.einsum("pcq,pq->pc", coef.take(self.patch_cluster, axis=0), patch_basis), 0.0)
             if exposure is not None:
                 Hp *= exposure[: self.n_patches, None]
             H[: self.n_patches] += Hp
