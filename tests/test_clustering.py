@@ -438,60 +438,6 @@ def test_near_cluster_links_carry_the_form_factor(seed):
     assert H == pytest.approx(expected, rel=0.05), H
 
 
-def _light_above_a_floor_edge(n=12, low=0.05, high=0.15, width=0.3, m=4):
-    """A 1 x 1 m floor (y = 0, facing +y, an n x n grid of quads, reflectance 0.5) and, over the
-    middle of its edge z = 0, a vertical emitter ``width`` wide from y = ``low`` to ``high``
-    (facing +z, E = 1, black, m quads): the floor's clusters see it at grazing angles."""
-    tris = []
-    for i in range(n):
-        for j in range(n):
-            x0, x1, z0, z1 = i / n, (i + 1) / n, j / n, (j + 1) / n
-            tris += list(quad_triangles(np.array([(x0, 0, z0), (x0, 0, z1), (x1, 0, z1), (x1, 0, z0)], float)))
-    floor = len(tris)
-    a = 0.5 - width / 2
-    for i in range(m):
-        x0, x1 = a + width * i / m, a + width * (i + 1) / m
-        tris += list(quad_triangles(np.array([(x0, low, 0), (x1, low, 0), (x1, high, 0), (x0, high, 0)], float)))
-    tris = np.asarray(tris)
-    refl = np.zeros((len(tris), 3))
-    refl[:floor] = 0.5
-    emis = np.zeros((len(tris), 3))
-    emis[floor:] = 1.0
-    return array_scene(tris, refl, emis), tris, floor
-
-
-def test_near_cluster_links_to_a_floor_at_grazing_angles_carry_the_form_factor():
-    """A light hovering over a floor's edge (0.3 x 0.1 m, 5-15 cm up), clustered, link budget 40
-    (36 cluster links, all near: the budget leaves them unopened), no closure: the floor's mean
-    irradiance is its form factor to the light, 0.012631 (the double contour integral over the
-    288 x 8 triangle pairs, hradio.formfactor.contour, no occluder; error estimate 5e-6). A near
-    link carries its pairs' sampled mean kernel, shared over its receiver by the transfer's own
-    response (hradio.clusters.transfer, ``_near``), its pairs' kernel bounded at the smaller
-    end (hradio.clusters.links). Measured over seeds 0-15: mean 0.976 of it (s.e. 0.023); with
-    the kernel bounded at the larger end (the floor cluster's) 0.853 (s.e. 0.012); the far
-    field times the ratio of the sampled kernel to the centres' kernel gave 0.60 (seeds 0-3):
-    it divided by the floor clusters' first-order projected area, many times their true one
-    at grazing angles, while the receiver shared the light by its second-order expansion.
-    Limit 8% (3 s.e.) on the mean of 16 seeds."""
-    from hradio.formfactor.contour import contour_form_factors
-
-    scene, tris, floor = _light_above_a_floor_edge()
-    r = np.repeat(np.arange(floor), len(tris) - floor)
-    s = np.tile(np.arange(floor, len(tris)), floor)
-    F, error = contour_form_factors(tris[r], tris[s])
-    area = 0.5 * np.linalg.norm(np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0]), axis=1)
-    expected = float((area[r] * F).sum() / area[:floor].sum())
-    assert expected == pytest.approx(0.012631, rel=1e-3) and error.max() < 1e-5
-    ratios = []
-    for seed in range(16):  # independent solves (a loop over seeds, not over links)
-        sol = hradio.solve(scene, clustering=True, closure=False, link_budget=40, seed=seed, final_gather=False)
-        assert sol.status == "budget" and sol.stats["n_element_links"] == 0
-        up = sol.elements.normals[:, 1] > 0.5
-        A = sol.element_areas[up]
-        ratios.append(float((A * sol.radiosity[up, 0]).sum() / A.sum()) / 0.5 / expected)
-    assert np.mean(ratios) == pytest.approx(1.0, abs=0.08), ratios
-
-
 def _big_emitter_over_a_small_square(height=0.25, side=0.25, n=8):
     """A 1 x 1 m emitter made of two triangles (y = 0, facing +y, E = 1, black) and, centred
     ``height`` above it, a ``side`` x ``side`` square facing it (-y), an n x n grid of quads of

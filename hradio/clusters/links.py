@@ -32,7 +32,7 @@ import numpy as np
 
 from ..hierarchy.links import node_ids
 from ..segments import segment_arange
-from .sample_pairs import EndSamples, sample_pairs
+from .sample_pairs import EndSamples, clamped_cosines, sample_pairs
 
 
 #: Sample points computed per chunk of this many (a memory-traffic choice; no effect on values).
@@ -47,6 +47,10 @@ SAMPLE_CHUNK = 1 << 15
 #: clusters were then drawn by area, so a cluster straddling a wall lent its dim side's
 #: visibility to its lit side (benchmarks/RESULTS.md, "doorgap2" and "doorgap3").
 SOURCE_FLOOR = 1e-5
+#: Clusters of at most this many patches have their ends' mean cosine (the kernel factor's
+#: denominator, :meth:`ClusterSampling.evaluate`) summed patch by patch; larger ones take the
+#: octree's projected-area estimate (as the transfer's kappa does).
+KERNEL_EXACT_PATCHES = 64
 #: Cluster links evaluated per batch (bounds the temporaries, a few hundred bytes a sample point;
 #: the random numbers are drawn for all links first, in the order of one whole batch, so the
 #: batch size has no effect on values).
@@ -67,13 +71,12 @@ class ClusterLinks:
     receiver: np.ndarray  # int32 node ids (negative: clusters; hradio.hierarchy.links.node_ids)
     source: np.ndarray
     visibility: np.ndarray
-    #: of a near link (centres no farther apart than ADMISSIBILITY (r_R + r_S),
-    #: :mod:`hradio.clusters.refinement`) the sampled mean kernel of its pairs [1/m^2], which the
-    #: transfer carries (:meth:`ClusterSampling.evaluate`); 1 for an admissible link (the far
-    #: field); None: 1 (as the root link is made)
+    #: the sampled kernel's mean over the far-field kernel's (:meth:`ClusterSampling.evaluate`),
+    #: the factor the transfer multiplies the visibility by; where ``uniform``, the sampled
+    #: kernel's mean itself [1/m^2]; None: 1 (as the root link is made)
     kernel: np.ndarray | None = None
-    #: near links whose receiver the transfer cannot weigh by direction (a self-link, coinciding
-    #: centres): their light is spread evenly over the receiver
+    #: links whose far-field model carries nothing (overlapping ends, no facing direction) but
+    #: whose sample pairs see each other: the transfer spreads them evenly over the receiver
     uniform: np.ndarray | None = None
     tested: np.ndarray | None = None
     redrawn: np.ndarray | None = None
@@ -97,7 +100,7 @@ class ClusterLinks:
         return self.visibility if self.tested is None else self.tested
 
     def redraw(self, idx, fresh: "ClusterLinks") -> None:
-        """Links ``idx`` transport the visibility and the kernel of ``fresh`` (the same
+        """Links ``idx`` transport the visibility and the kernel factor of ``fresh`` (the same
         links evaluated again, on new sample pairs) from now on; they decide on their first rays."""
         if self.tested is None:
             self.tested = self.visibility.copy()
@@ -332,29 +335,28 @@ class ClusterSampling:
 
         And, for a link the point approximation is not meant for (centres no farther apart
         than ADMISSIBILITY (r_R + r_S), :mod:`hradio.clusters.refinement`: a link the link
-        budget left unopened), the pairs' mean *kernel* sum K / n [1/m^2]: the transfer carries
-        H sum K / n P_S / pi to the receiver's mean irradiance (a Monte Carlo form factor, the
-        receiver's points by exposed area and the source's by power), which it shares over the
-        receiver by its own directional response (:meth:`hradio.clusters.transfer.
-        ClusterTransfer._near`), not the far field's kernel at the centres: near its ends'
-        size the centres' 1/d^2 is far below the mean of 1/r^2 (two unit squares 0.5 m apart,
-        face to face: the far field gave 0.159 for F = 0.415). The far field times the ratio
-        of the two kernels would carry the same in principle, but it divided by the centres'
-        cosines, which the transfer's own models do not share (a floor cluster's first-order
-        projected area at a grazing direction is many times its true one), and where those
-        cosines were near 0 the ratio had a heavy tail (benchmarks/RESULTS.md, "eleventh
-        session"). Each pair's K is bounded, which keeps near-coincident pairs from
-        dominating: by pi / max(A_R, A_S) on an admissible link (the one-sample estimate of a
-        point's form factor to the other end at most 1, at both ends), by pi / min(A_R, A_S)
-        on a near one (at the smaller end): the tighter bound cut the kernel's peak where a
-        large cluster lies close to a small one, and a light hovering over a floor's edge
-        gave the floor 0.85 of its form factor over such links (0.98 with the looser one;
-        tests/test_clustering.py), one touching it less than half. H weighs its pairs by the
-        same bounded K. A self-link, or one with coinciding centres, whose pairs see each
-        other is marked ``uniform``: it has no direction to weigh its receiver by, and spreads
-        its light evenly (:meth:`hradio.clusters.transfer.ClusterTransfer.gather`). Admissible
-        links keep the far field as it was (kernel 1): there it holds, and a sampled kernel's
-        noise cost a closed room 1% of its energy (tests/test_clustering.py)."""
+        budget left unopened), its *kernel* factor mean(K) / K_c, the pairs' mean kernel over
+        the one the far-field transfer assumes (:mod:`hradio.clusters.transfer`),
+        K_c = c_R c_S / d^2: c_R and c_S the ends' mean clamped cosines towards each other's
+        centre, weighted as the points are drawn (exposed area at the receiver, power at the
+        source; summed patch by patch up to KERNEL_EXACT_PATCHES patches, the octree's
+        projected-area estimate above), d the centres' distance floored at r_R + r_S. The
+        transfer multiplies its point approximation by it, so that such a link carries the
+        sampled mean of the true kernel, a Monte Carlo form factor, not the kernel at the
+        centres: near its ends' size the centres' 1/d^2 is far below the mean of 1/r^2 (two
+        unit squares 0.5 m apart, face to face: the far field gave 0.159 for F = 0.415). In
+        the bathroom, whose link budget leaves half of the cluster links near, they delivered
+        a quarter of what rays from the same radiosity found (benchmarks/transport.py;
+        benchmarks/RESULTS.md, "indirect"). (A ratio of two sample means, over the same pairs,
+        divides by a noisy denominator: it made those links deliver five times too much.)
+        Each pair's K is bounded by pi / max(A_R, A_S) (the one-sample estimate of a point's
+        form factor to the other end at most 1), which keeps near-coincident pairs from
+        dominating; H weighs its pairs by the same bounded K. Where K_c = 0 (a self-link,
+        coinciding centres) but the pairs see each other, the far field carries nothing; such
+        a link is marked ``uniform`` and carries the pairs' mean kernel itself, spread evenly
+        over its receiver (:meth:`hradio.clusters.transfer.ClusterTransfer.gather`). Admissible
+        links keep the far field as it was (kernel 1): there it holds, and the factor's noise
+        cost a closed room 1% of its energy (tests/test_clustering.py)."""
         n = len(rcv)
         if n == 0:
             return ClusterLinks.empty()
@@ -370,26 +372,57 @@ class ClusterSampling:
                                                                         geometry)
         return ClusterLinks(node_ids(rcv), node_ids(src), H, kernel, uniform)
 
+    def _mean_cosine(self, ends, direction, nodes, population):
+        """(n,) each end's mean of max(n_p . direction, 0) over its patches, weighted as its
+        points are drawn (``population``: the :class:`SamplePopulation` drawn from; None: the
+        patches by exposed area): an element's own cosine, a cluster of at most
+        KERNEL_EXACT_PATCHES patches summed patch by patch (a patch's leaves share its normal),
+        a larger one the octree's projected-area estimate over its area."""
+        ends = np.asarray(ends)
+        population = self._population(population)
+        out = np.empty(len(ends))
+        el = ends >= 0
+        out[el] = np.maximum(np.einsum("ij,ij->i", nodes.normals[ends[el]], direction[el]), 0.0)
+        c = np.nonzero(~el)[0]
+        ci = cluster_index(ends[c])
+        start, size = self.ct.start[ci], self.ct.stop[ci] - self.ct.start[ci]
+        small = size <= KERNEL_EXACT_PATCHES
+        big = c[~small]
+        out[big] = self.ct.projected_area(ci[~small], direction[big]) / np.maximum(self.ct.area[ci[~small]], 1e-300)
+        c, start, size = c[small], start[small], size[small]
+        row = np.repeat(np.arange(len(c)), size)  # (link, patch) entries: at most 64 a link
+        pos = np.repeat(start, size) + segment_arange(size)
+        weight = population.patch_weight(pos)
+        cos = clamped_cosines(nodes.normals, self.ct.order[pos], direction[c], row)
+        total = np.bincount(row, weights=weight, minlength=len(c))
+        out[c] = np.bincount(row, weights=weight * cos, minlength=len(c)) / np.where(total > 0, total, 1.0)
+        return out
+
     def _visible_fraction(self, rcv, src, nodes, k, draws, start, geometry):
-        """(H, kernel, uniform) of the links rcv <- src, links ``start`` onwards of those
+        """(H, kernel factor, uniform) of the links rcv <- src, links ``start`` onwards of those
         ``draws`` were drawn for; ``geometry``: (centre, radius, area) of the receiver and the
         source ends (:meth:`evaluate`). The pairs' points, kernels and rays in drjit
         (:mod:`hradio.clusters.sample_pairs`), the per-link sums here."""
         n = len(rcv)
         (c_R, r_R, a_R), (c_S, r_S, a_S) = geometry
-        from .refinement import ADMISSIBILITY
-
-        dist = np.linalg.norm(c_S - c_R, axis=1)
-        near = dist <= ADMISSIBILITY * (r_R + r_S)  # where the point approximation is not meant to hold
         pairs = sample_pairs(self._end_samples(rcv, k, draws[0], start),
                              self._end_samples(src, k, draws[1], start, self._source_cdf), k,
-                             np.pi / np.maximum(np.where(near, np.minimum(a_R, a_S), np.maximum(a_R, a_S)), 1e-300),
-                             nodes.vertices, nodes.normals)
+                             np.pi / np.maximum(np.maximum(a_R, a_S), 1e-300), nodes.vertices, nodes.normals)
         K = pairs.K
+        from .refinement import ADMISSIBILITY
+
+        w = c_S - c_R
+        dist = np.linalg.norm(w, axis=1)
+        near = dist <= ADMISSIBILITY * (r_R + r_S)  # where the point approximation is not meant to hold
+        K_c = np.zeros(n)  # the far field's kernel, needed on the near links alone
+        if near.any():
+            wn = w[near] / np.maximum(dist[near], 1e-300)[:, None]
+            K_c[near] = (self._mean_cosine(rcv[near], wn, nodes, None)
+                         * self._mean_cosine(src[near], -wn, nodes, self._source_cdf)
+                         / np.maximum(dist[near], r_R[near] + r_S[near]) ** 2)
         total = K.reshape(n, k).sum(axis=1)
-        # no direction between the ends (a self-link, coinciding centres): spread evenly
-        uniform = near & (total > 0) & ((rcv == src) | (dist <= 0))
-        kernel = np.where(near, total / k, 1.0)
+        uniform = near & (total > 0) & (K_c <= 0)  # the model carries nothing: the sampled mean kernel
+        kernel = np.where(near & (K_c > 0), total / k / np.where(K_c > 0, K_c, 1.0), np.where(uniform, total / k, 1.0))
         # a link none of whose pairs face has all of them traced
         traced = (K > 0) | np.repeat(total == 0, k)
         vis = pairs.transmitted(self.visibility, traced)  # 0/1, or glass transmittance; 0 where not traced

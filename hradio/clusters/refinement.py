@@ -310,8 +310,7 @@ class ClusterRefinement:
             return
         fresh = self.evaluate(L.receiver[idx], L.source[idx], nodes)
         m = np.ones(idx.size, dtype=np.int64) if draws is None else np.asarray(draws)[idx]
-        if m.max() > 1:  # the mean of m draws (m > 1 only for near links, whose kernel is the
-            # pairs' mean kernel): of the kernel and of its visible part
+        if m.max() > 1:  # the mean of m draws: of the transfer H kernel, and of the kernel
             carried = fresh.visibility * fresh.kernel
             kernel = fresh.kernel.astype(np.float64)
             for extra in range(1, int(m.max())):  # a loop over draws, not over links
@@ -319,7 +318,6 @@ class ClusterRefinement:
                 again = self.evaluate(L.receiver[idx[more]], L.source[idx[more]], nodes)
                 carried[more] += again.visibility * again.kernel
                 kernel[more] += again.kernel
-                fresh.uniform[more] |= again.uniform
             kernel /= m
             fresh.visibility[:] = np.where(kernel > 0, carried / m / np.where(kernel > 0, kernel, 1.0),
                                            fresh.visibility)

@@ -22,7 +22,9 @@ the same points rounded to float32 (:class:`hradio.visibility.Visibility`), whic
 stores (float32 points and the node of each, not float64 points and normals: writing those took
 three quarters of its time). The points stay in drjit between the kernel and the rays: the
 numpy version spent two thirds of the modern hall's cluster-link evaluation making them and
-their (n k, 3) copies (benchmarks/RESULTS.md, "speed5").
+their (n k, 3) copies (benchmarks/RESULTS.md, "speed5"). :func:`clamped_cosines` gives the
+near links' mean cosines (:meth:`~hradio.clusters.links.ClusterSampling._mean_cosine`) their
+per-patch terms the same way.
 """
 
 from __future__ import annotations
@@ -46,6 +48,24 @@ def _types():
 def _dot(a, b):
     """a . b of two (x, y, z) triples, summed (x + z) + y as numpy's einsum over rows of three."""
     return (a[0] * b[0] + a[2] * b[2]) + a[1] * b[1]
+
+
+def clamped_cosines(node_normals, node, direction, row) -> np.ndarray:
+    """max(n_node[i] . direction[row[i]], 0) (m,) float64 for the entries i, node normals
+    (n, 3) and directions (r, 3) gathered inside one kernel (numpy made two (m, 3) copies of
+    them first); the same values as numpy's einsum over rows of three (:func:`_dot`)."""
+    import drjit as dr
+
+    mi = _types()
+    if len(node) == 0:
+        return np.zeros(0)
+    Float, UInt = mi.Float64, mi.UInt32
+    normals, towards = (Float(_aligned(a, np.float64).reshape(-1)) for a in (node_normals, direction))
+    at, of = UInt(_aligned(node, np.uint32)) * 3, UInt(_aligned(row, np.uint32)) * 3
+    cos = dr.maximum(_dot([dr.gather(Float, normals, at + c) for c in range(3)],
+                          [dr.gather(Float, towards, of + c) for c in range(3)]), 0.0)
+    dr.eval(cos)
+    return cos.numpy()
 
 
 @dataclasses.dataclass(eq=False)

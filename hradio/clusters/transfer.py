@@ -15,14 +15,12 @@ Smits, Arvo & Greenberg 1994; Sillion 1995):
   sweeps (the oracle uses the model above);
 - flux density at R [W/m^2 across w]: Phi = H_RS I / d^2, H_RS the kernel-weighted unoccluded
   fraction of shadow rays between random points of the two ends (as for element links), the
-  points on patches drawn in proportion to their exposed area A e (:mod:`hradio.exposure`);
-  a *near* link (centres no farther apart than ADMISSIBILITY (r_R + r_S), one the link budget
-  left unopened) has no far field: it carries its pairs' sampled mean kernel kbar
-  (:meth:`hradio.clusters.links.ClusterSampling.evaluate`), the receiver's mean irradiance
-  H_RS kbar P_S / pi over its exposed area, which the receiver shares by its own response to w
-  below (:meth:`ClusterTransfer._near`); a *uniform* link (a near one without a direction: a
-  self-link, coinciding centres, or a receiver whose response to w is 0) gives every exposed
-  part of its receiver that mean irradiance;
+  points on patches drawn in proportion to their exposed area A e (:mod:`hradio.exposure`),
+  times the link's kernel factor (1 for an admissible link; for a near one, which the link
+  budget left unopened, its pairs' mean kernel over the one at the centres,
+  :meth:`hradio.clusters.links.ClusterSampling.evaluate`); a *uniform* link (a near one the far
+  field carries nothing over: a self-link, coinciding centres) gives every exposed part of its
+  receiver H_RS kbar P_S / pi instead, kbar its pairs' mean kernel;
 - an element receiver gets irradiance Phi max(n_R . w, 0); a cluster receiver passes it down to
   the patches below it as kappa Phi g(n_i . w), g the clamped cosine max(x, 0) expanded to second
   order in Legendre polynomials, g(x) = 1/4 + x/2 + 5/16 P2(x) (the irradiance kernel of
@@ -127,11 +125,9 @@ class ClusterTransfer:
         es = links.source[~cs_]
         cos_s = np.maximum(-np.einsum("ij,ij->i", nodes.normals[es], w[~cs_]), 0.0)
         src_factor = nodes.areas[es] * cos_s / np.pi
-        from .refinement import ADMISSIBILITY
-
-        # near links carry their pairs' mean kernel, shared by the receiver's response (_near)
-        near = (dist <= ADMISSIBILITY * (r_R + r_S)) & ~links.uniform
         if ELEMENT_SOURCE_FIELD:  # admissible links from elements: the triangle's own field
+            from .refinement import ADMISSIBILITY
+
             field = dist[~cs_] > ADMISSIBILITY * (r_R[~cs_] + r_S[~cs_])
             rows = np.nonzero(~cs_)[0][field]
             phi = irradiance_vector(c_R[rows], nodes.vertices[es[field]])
@@ -142,10 +138,13 @@ class ClusterTransfer:
         cos_r = np.maximum(np.einsum("ij,ij->i", nodes.normals[er], w[~cr]), 0.0)
         geo = {"links": links, "cr": cr, "cs": cs_, "r_R": r_R, "a_R": a_R, "r_S": r_S, "w": w, "d": d,
                "src_cluster": cluster_index(links.source[cs_]), "src_element": es,
-               "src_factor": src_factor, "rcv_element": er, "cos_r": cos_r}
+               "src_factor": src_factor, "rcv_element": er, "cos_r": cos_r,
+               "inv_d2": np.where(links.uniform, 0.0, links.visibility * links.kernel / (d * d)),
+               "uniform": np.nonzero(links.uniform)[0],
+               "uniform_flux": (links.visibility * links.kernel / np.pi)[links.uniform]}
         geo["exact_src"] = geo["exact_rcv"] = None
         if store:
-            src = self._exact_entries(links.source, -w, nodes, skip=near)  # near links use no intensity
+            src = self._exact_entries(links.source, -w, nodes)
             if src is not None:  # Lambertian intensity factor A_p cos_p / pi per source patch
                 link, patch, cos, which = src
                 geo["exact_src"] = (link, patch, cos * nodes.areas[patch] / np.pi, which)
@@ -155,61 +154,11 @@ class ClusterTransfer:
                 aproj = np.bincount(link, weights=cos * nodes.areas[patch], minlength=links.n_links)
                 kappa = np.minimum(1.0, np.pi * r_R**2 / np.maximum(aproj, 1e-300))
                 geo["exact_rcv"] = self.leaf_shares(links, (link, patch, cos * kappa[link], which), nodes)
+            self._geo = geo
         geo["sh2"] = cr.copy()  # cluster receivers served by the second-order expansion
         if geo["exact_rcv"] is not None:
             geo["sh2"][geo["exact_rcv"][3]] = False
-        self._near(links, geo, near, nodes)
-        if store:
-            self._geo = geo
         return geo
-
-    def _near(self, links, g, near, nodes) -> None:
-        """The near links' share of the geometry (``near``: bool over ``links``, the links the
-        point approximation is not meant for, not marked uniform). Such a link carries its
-        pairs' mean kernel kbar [1/m^2] (:meth:`~hradio.clusters.links.ClusterSampling.evaluate`):
-        the receiver's mean irradiance over its exposed area is H kbar P_S / pi, P_S the source's
-        power, and the receiver shares it by its own response to the direction w (the one the
-        gather hands out: cos_r of an element, kappa cos_p or the second-order expansion of a
-        cluster's patches). So its flux density is Phi = H kbar P_S a / (pi R) (``near_scale``
-        times P_S), a the receiver's exposed area sum A e and R = sum A e r its response over
-        it. Where R is 0 (no part of the receiver faces w in its model) the link is spread
-        evenly instead, as a uniform one. Sets ``near``, ``near_scale``, ``uniform`` (indices),
-        ``uniform_flux`` (H kbar / pi) and ``inv_d2`` (0 on both kinds)."""
-        idx = np.nonzero(near)[0]
-        exposure = getattr(self, "_exposure", None)
-        ae = nodes.areas if exposure is None else nodes.areas * exposure
-        rcv = links.receiver[idx]
-        c = rcv < 0
-        a = np.empty(idx.size)
-        R = np.zeros(idx.size)
-        a[~c] = nodes.areas[rcv[~c]]  # an element's irradiance is its own mean (no exposure weight)
-        R[~c] = a[~c] * np.maximum(np.einsum("ij,ij->i", nodes.normals[rcv[~c]], g["w"][idx[~c]]), 0.0)
-        if c.any():
-            ci = cluster_index(rcv[c])
-            a[c] = self._cluster_sums(ae[: self.n_patches])[ci]
-            at = np.full(links.n_links, -1)
-            at[idx] = np.arange(idx.size)
-            if g["exact_rcv"] is not None:  # small receiver clusters: kappa cos_p per patch
-                link, patch, scale, _ = g["exact_rcv"]
-                mine = at[link] >= 0
-                R += np.bincount(at[link[mine]], weights=scale[mine] * ae[patch[mine]], minlength=idx.size)
-            sh2 = g["sh2"][idx]
-            if sh2.any():  # the second-order expansion, kappa times its coefficients
-                rows = idx[sh2]
-                aproj = self.ct.projected_area(cluster_index(links.receiver[rows]), g["w"][rows])
-                kappa = np.minimum(1.0, np.pi * g["r_R"][rows] ** 2 / np.maximum(aproj, 1e-300))
-                Q = self._cluster_sums(ae[: self.n_patches, None] * self._patch_basis(nodes))
-                R[sh2] = kappa * np.einsum("lq,lq->l", self._expansion(g["w"][rows]),
-                                           Q[cluster_index(links.receiver[rows])])
-        flat = ~(R > 1e-12 * a)  # the model sees nothing of the receiver: spread evenly
-        spread = links.uniform.copy()
-        spread[idx[flat]] = True
-        g["near"] = idx[~flat]
-        carried = links.visibility * links.kernel
-        g["near_scale"] = carried[g["near"]] * a[~flat] / (np.pi * R[~flat])
-        g["uniform"] = np.nonzero(spread)[0]
-        g["uniform_flux"] = carried[spread] / np.pi
-        g["inv_d2"] = np.where(spread | near, 0.0, carried / (g["d"] * g["d"]))
 
     def _kappa(self, links, nodes):
         """Per link min(1, pi r_R^2 / A_proj,R(w)): the bounding-sphere cross-section bound of a
@@ -220,12 +169,11 @@ class ClusterTransfer:
             g["kappa"] = np.where(g["cr"], np.minimum(1.0, np.pi * g["r_R"] ** 2 / np.maximum(aproj, 1e-300)), 1.0)
         return g["kappa"]
 
-    def _exact_entries(self, ends, direction, nodes, skip=None):
+    def _exact_entries(self, ends, direction, nodes):
         """(link, patch, cos, which) for the links whose ``ends`` are clusters of at most
-        EXACT_PATCHES patches (not those of ``skip``, a bool mask over the links): every patch
-        p of the cluster with max(n_p . direction, 0). ``which``: bool mask of the links
-        covered. None when there are none."""
-        c = np.nonzero((ends < 0) if skip is None else (ends < 0) & ~skip)[0]
+        EXACT_PATCHES patches: every patch p of the cluster with max(n_p . direction, 0).
+        ``which``: bool mask of the links covered. None when there are none."""
+        c = np.nonzero(ends < 0)[0]
         if c.size == 0:
             return None
         ci = cluster_index(ends[c])
@@ -244,7 +192,7 @@ class ClusterTransfer:
         which[c] = True
         return link.astype(np.int32), patch.astype(np.int32), cos, which  # int32: half the bytes
 
-    def _transfer(self, links: ClusterLinks, nodes, B, Bx=None, exact=False, unit_visibility=False, exposure=None):
+    def _transfer(self, links: ClusterLinks, nodes, B, Bx=None, exact=False, unit_visibility=False):
         """Flux density Phi (n, 3), direction w (n, 3), receiver flags and geometry. A cluster
         source radiates I(v) = (P - |M|) / (4 pi) + max(M . v, 0) / pi towards v (from its power
         P, from the area-mean ``B``, and moment M = sum A B n), an element source its exposed
@@ -252,9 +200,7 @@ class ClusterTransfer:
         ``exact``: source clusters of at most EXACT_PATCHES patches sum their patches'
         sum A_i B_i max(n_i . v, 0) / pi instead (the sweeps; the oracle uses the model).
         ``unit_visibility``: the flux as if every link were fully visible (H = 1; the oracle),
-        from the same cached geometry, and the near links' far field too; otherwise theirs is
-        their sampled kernel's times the source's power (:meth:`_near`; ``exposure`` the nodes'
-        exposed fractions, for an element source's exposed power)."""
+        from the same cached geometry."""
         g = self._geometry(links, nodes, store=not unit_visibility)
         cs_, w = g["cs"], g["w"]
         I = np.empty((links.n_links, 3))
@@ -272,9 +218,6 @@ class ClusterTransfer:
                 I[which, c] = np.bincount(link, weights=coef * B[:, c].take(patch), minlength=links.n_links)[which]
         I[~cs_] = (B if Bx is None else Bx).take(g["src_element"], axis=0) * g["src_factor"][:, None]
         Phi = (1.0 / (g["d"] * g["d"]) if unit_visibility else g["inv_d2"])[:, None] * I
-        if not unit_visibility and g["near"].size:
-            idx = g["near"]
-            Phi[idx] = g["near_scale"][:, None] * self._link_source_power(links, idx, nodes, B, Bx, exposure)
         return Phi, w, g["d"], g["cr"], g["r_R"], g["a_R"], g["r_S"]
 
 
@@ -289,18 +232,6 @@ class ClusterTransfer:
     #: (1/4 + x/2 + 5/16 P2(x)), as coefficients of 1, n_a and n_a n_b (xx yy zz xy xz yz).
     _PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
 
-    def _expansion(self, w):
-        """(m, 10) the expansion's coefficients of 1, n and n n for unit directions ``w`` (m, 3)."""
-        cols = [np.full(len(w), 3 / 32)] + [w[:, a] / 2.0 for a in range(3)]
-        cols += [(15 / 32 if a == b else 2 * 15 / 32) * w[:, a] * w[:, b] for a, b in self._PAIRS]
-        return np.stack(cols, axis=1)
-
-    def _patch_basis(self, nodes):
-        """(p, 10) the basis 1, n, n n at every patch normal."""
-        n_p = nodes.normals[: self.n_patches]
-        return np.concatenate([np.ones((len(n_p), 1)), n_p,
-                               np.stack([n_p[:, a] * n_p[:, b] for a, b in self._PAIRS], axis=1)], axis=1)
-
     def _receiver_basis(self, links, nodes):
         """(m, 10) kappa-weighted coefficients of the expansion per cluster-receiver link, and
         (p, 10) the basis 1, n, n n at every patch normal (cached with the geometry)."""
@@ -309,8 +240,13 @@ class ClusterTransfer:
             return g["rcv_cluster"], g["basis"], g["patch_basis"]
         cr, w = g["sh2"], g["w"]
         kappa = self._kappa(links, nodes)[cr]
-        basis = kappa[:, None] * self._expansion(w[cr])
-        patch_basis = self._patch_basis(nodes)
+        wc = w[cr]
+        cols = [np.full(len(wc), 3 / 32)] + [wc[:, a] / 2.0 for a in range(3)]
+        cols += [(15 / 32 if a == b else 2 * 15 / 32) * wc[:, a] * wc[:, b] for a, b in self._PAIRS]
+        basis = kappa[:, None] * np.stack(cols, axis=1)
+        n_p = nodes.normals[: self.n_patches]
+        patch_basis = np.concatenate([np.ones((len(n_p), 1)), n_p,
+                                      np.stack([n_p[:, a] * n_p[:, b] for a, b in self._PAIRS], axis=1)], axis=1)
         ci = cluster_index(links.receiver[cr])
         order = np.argsort(ci, kind="stable")
         first = run_starts(ci[order])
@@ -327,7 +263,7 @@ class ClusterTransfer:
         L = self.links
         if L.n_links == 0:
             return H
-        Phi, w, d, cr, r_R, a_R, _ = self._transfer(L, nodes, B, Bx, exact=True, exposure=exposure)
+        Phi, w, d, cr, r_R, a_R, _ = self._transfer(L, nodes, B, Bx, exact=True)
         g = self._geometry(L, nodes)
         e, cosr = g["rcv_element"], g["cos_r"]
         if "rcv_element_links" not in g:
@@ -405,7 +341,7 @@ class ClusterTransfer:
         f = np.zeros(n)
         if L.n_links == 0:
             return f
-        Phi, _, _, cr, _, _, _ = self._transfer(L, nodes, B, Bx, exact=True, exposure=exposure)
+        Phi, _, _, cr, _, _, _ = self._transfer(L, nodes, B, Bx, exact=True)
         g = self._geometry(L, nodes)
         e = np.ones(n) if exposure is None else exposure
         R = np.zeros(L.n_links)  # what a unit of each link's flux density is worth at its receiver

@@ -36,11 +36,10 @@ from ..errors import CheckpointError
 
 #: First entry of every checkpoint file, and the version of its layout.
 MAGIC = "hradio-checkpoint"
-VERSION = 6  # 2: links carry tested_visibility and redrawn, nodes the lights' direct irradiance;
+VERSION = 5  # 2: links carry tested_visibility and redrawn, nodes the lights' direct irradiance;
 # 3: links store int32 node ids and float32 error estimates, no form_factor column, and the
 # refinement a byte budget; 4: cluster links carry their kernel factor (older files are refused
-# with the hint to delete them); 5: the refinement counts its direct-light splits (direct_splits);
-# 6: a near cluster link's kernel is its pairs' mean kernel, not a factor on the far field
+# with the hint to delete them); 5: the refinement counts its direct-light splits (direct_splits)
 #: Options that do not change the result, left out of the key.
 NOT_IN_KEY = ("checkpoint", "resume", "checkpoint_seconds")
 
