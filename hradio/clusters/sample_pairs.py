@@ -60,7 +60,8 @@ def clamped_cosines(node_normals, node, direction, row) -> np.ndarray:
     if len(node) == 0:
         return np.zeros(0)
     Float, UInt = mi.Float64, mi.UInt32
-    normals, towards = (Float(_aligned(a, np.float64).reshape(-1)) for a in (node_normals, direction))
+    normals = flat_upload(node_normals, Float, np.float64)  # once per node array, as the pairs' own
+    towards = Float(_aligned(direction, np.float64).reshape(-1))
     at, of = UInt(_aligned(node, np.uint32)) * 3, UInt(_aligned(row, np.uint32)) * 3
     cos = dr.maximum(_dot([dr.gather(Float, normals, at + c) for c in range(3)],
                           [dr.gather(Float, towards, of + c) for c in range(3)]), 0.0)
