@@ -33,7 +33,7 @@ from __future__ import annotations
 import numpy as np
 
 from .backend import ensure_variant
-from .device_arrays import flat_upload
+from .device_arrays import aligned, flat_upload
 from .glass import glass_of
 from .scene import Scene
 
@@ -41,15 +41,6 @@ from .scene import Scene
 RELATIVE_OFFSET = 1e-5
 #: Rays traced per Mitsuba call (bounds the memory of one batch, about 100 bytes a ray).
 BATCH_RAYS = 1 << 22
-
-
-def _upload(a, dtype) -> np.ndarray:
-    """``a`` as a 128-byte aligned contiguous ``dtype`` array for drjit (:func:`hradio.formfactor.
-    kernels._aligned`): drjit writes a buffer's alignment into the kernel, so arrays of changing
-    alignment made every few calls a new ray kernel (a fresh LLVM compile of 0.06-0.2 s)."""
-    from .formfactor.kernels import _aligned
-
-    return _aligned(a, dtype)
 
 
 def triangle_mesh(name: str, vertices: np.ndarray):
@@ -186,7 +177,7 @@ class Visibility:
             e = min(n, s + BATCH_RAYS)
             # flat (zero-copy) uploads; the (n, 3) -> Vector3f gather happens inside the kernel
             idx = dr.arange(mi.UInt32, e - s)
-            p, n_p, q, n_q = (dr.gather(mi.Vector3f, mi.Float(_upload(a[s:e].reshape(-1), np.float32)), idx)
+            p, n_p, q, n_q = (dr.gather(mi.Vector3f, mi.Float(aligned(a[s:e].reshape(-1), np.float32)), idx)
                               for a in arrays)
             vis = kernel(mi.Point3f(p), n_p, mi.Point3f(q), n_q)
             dr.eval(vis)
@@ -226,8 +217,8 @@ class Visibility:
         source = np.asarray(source, dtype=np.uint32)
 
         def ends(s, e):
-            return ((flat, mi.UInt32(_upload(receiver[s:e], np.uint32))),
-                    (flat, mi.UInt32(_upload(source[s:e], np.uint32))))
+            return ((flat, mi.UInt32(aligned(receiver[s:e], np.uint32))),
+                    (flat, mi.UInt32(aligned(source[s:e], np.uint32))))
 
         return self._fractions(ends, receiver.shape[0], n_rays, stream_offset, streams)
 
@@ -251,8 +242,8 @@ class Visibility:
         child = np.tile(np.arange(4, dtype=np.uint32), len(receiver))
 
         def ends(s, e):
-            children = (exact, mi.UInt32(_upload(split[s:e], np.uint32)), mi.UInt32(_upload(child[s:e], np.uint32)))
-            other = (whole, mi.UInt32(_upload(kept[s:e], np.uint32)))
+            children = (exact, mi.UInt32(aligned(split[s:e], np.uint32)), mi.UInt32(aligned(child[s:e], np.uint32)))
+            other = (whole, mi.UInt32(aligned(kept[s:e], np.uint32)))
             return (other, children) if split_source else (children, other)
 
         return self._fractions(ends, split.shape[0], n_rays, 0, streams)
@@ -278,7 +269,7 @@ class Visibility:
 
         pair = dr.arange(mi.UInt32, k)
         idx = dr.repeat(pair, n_rays)  # pair index of each ray: 0,0,..,1,1,..
-        stream = dr.gather(mi.UInt64, mi.UInt64(_upload(pair_streams, np.uint64)), idx)
+        stream = dr.gather(mi.UInt64, mi.UInt64(aligned(pair_streams, np.uint64)), idx)
         sub = dr.arange(mi.UInt32, k * n_rays) % n_rays
         rng = mi.PCG32(size=k * n_rays, initstate=mi.UInt64(self.seed) * 0x9E3779B97F4A7C15 + mi.UInt64(sub), initseq=stream)
 
@@ -287,7 +278,7 @@ class Visibility:
                 return _child_corners(*end, idx)
             v, node = end
             if node is None:  # one upload of the (k, 3, 3) pairs' corners
-                flat = mi.Float(_upload(np.asarray(v).reshape(-1), np.float32))
+                flat = mi.Float(aligned(np.asarray(v).reshape(-1), np.float32))
                 row = idx
             else:  # the nodes' corners, uploaded once; row = the pair's node
                 flat, row = v, dr.gather(mi.UInt32, node, idx)

@@ -34,8 +34,8 @@ import dataclasses
 import numpy as np
 
 from ..backend import ensure_variant
+from ..device_arrays import aligned as _aligned
 from ..device_arrays import flat_upload
-from ..formfactor.kernels import _aligned
 
 
 def _types():

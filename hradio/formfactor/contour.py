@@ -177,13 +177,13 @@ def _edge_pair(p0, dp, q0, dq, rules, count):
     own pieces (the caller sorts the lanes by ``count`` so that the lanes of a vector agree)."""
     import drjit as dr
 
-    from .kernels import _aligned
+    from ..device_arrays import aligned as _aligned
 
     used, lp2, lq, pieces = _pieces(p0, dp, q0, dq)
     Float = type(lp2)
     UInt32 = dr.uint32_array_t(Float)
     # every rule's points one after the other: node s, weight w and the rule they belong to
-    # (aligned buffers: drjit writes a buffer's alignment into the kernel, kernels.py's _ALIGN)
+    # (aligned buffers: drjit writes a buffer's alignment into the kernel, hradio.device_arrays.ALIGN)
     nodes = Float(_aligned(np.concatenate([n for n, _ in rules])))
     weights = Float(_aligned(np.concatenate([w for _, w in rules])))
     rule_of = UInt32(_aligned(np.concatenate([np.full(len(n), k) for k, (n, _) in enumerate(rules)]), np.uint32))

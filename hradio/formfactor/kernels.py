@@ -72,6 +72,7 @@ import warnings
 import numpy as np
 
 from ..backend import ensure_variant
+from ..device_arrays import aligned as _aligned
 from ..device_arrays import flat_upload
 from ..errors import HradioWarning
 from ..registry import check_choice
@@ -104,26 +105,6 @@ def _types():
 
     ensure_variant()
     return mi.Float64, mi.Vector3d
-
-
-#: Byte alignment of the numpy buffers handed to drjit. drjit aliases numpy memory and writes
-#: the pointer's alignment into the kernel's IR: unaligned buffers would make every call a new
-#: kernel (a fresh LLVM compile, 0.2-1 s), so inputs are copied to 128-byte aligned buffers.
-_ALIGN = 128
-
-
-def _aligned(a: np.ndarray, dtype=np.float64) -> np.ndarray:
-    """``a`` as a contiguous array whose data pointer is ``_ALIGN``-byte aligned: ``a`` itself
-    when it already is, else a copy."""
-    a = np.asarray(a, dtype=dtype)
-    if a.flags.c_contiguous and a.ctypes.data % _ALIGN == 0:
-        return a
-    size = a.dtype.itemsize
-    buf = np.empty(a.size + _ALIGN // size, dtype=dtype)
-    start = (-buf.ctypes.data % _ALIGN) // size
-    out = buf[start : start + a.size].reshape(a.shape)
-    out[...] = a
-    return out
 
 
 def _index(idx: np.ndarray):
