@@ -159,6 +159,47 @@ class Exposure:
         import mitsuba as mi
 
         k = len(vertices)
+        elem, ray, si, back, buried = self._trace(vertices, normals, ids, m, round_)
+        count = dr.zeros(mi.Float, k)
+        dr.scatter_reduce(dr.ReduceOp.Add, count, dr.select(buried, 1.0, 0.0), elem)
+        if not enclosure:
+            dr.eval(count)
+            return 1.0 - count.numpy().astype(np.float64) / m
+        seen = dr.zeros(mi.Float, k)
+        dr.scatter_reduce(dr.ReduceOp.Add, seen, self._patch_weight(ray, si, back, buried), elem)
+        dr.eval(count, seen)
+        exposed_n = m - count.numpy().astype(np.float64)
+        return np.where(exposed_n > 0, seen.numpy() / np.where(exposed_n > 0, exposed_n, 1.0), 1.0)
+
+    def patch_hits(self, vertices, normals, ids, m: int, round_: int):
+        """What ``m`` cosine-distributed rays from stratified points on each element hit, for
+        rays that read radiosity at their hits (:mod:`hradio.hierarchy.calibration`): arrays over
+        the n * m rays, element by element, of (triangle, back side, b1, b2, weight), where the
+        weight is 0 for a ray from a buried point or one that misses or hits a side that is not a
+        patch, the transmittance of the glass on the way otherwise (1 without glass), and (b1, b2)
+        are the hit's barycentrics on the side it hits (a back side's corners are v0, v2, v1).
+        ``round_`` (>= 4) picks independent PCG32 states from the exposure's and the enclosure's."""
+        import drjit as dr
+
+        elem, ray, si, back, buried = self._trace(vertices, normals, ids, m, round_)
+        weight = self._patch_weight(ray, si, back, buried)
+        dr.eval(weight, si.prim_index, si.prim_uv)
+        self.rays_traced += len(vertices) * m
+        hit = weight.numpy() > 0
+        prim = np.where(hit, np.asarray(si.prim_index.numpy(), dtype=np.int64), 0)
+        uv = np.stack([si.prim_uv.x.numpy(), si.prim_uv.y.numpy()], axis=1).astype(np.float64)
+        is_back = back.numpy() & hit
+        b1 = np.where(is_back, uv[:, 1], uv[:, 0])
+        b2 = np.where(is_back, uv[:, 0], uv[:, 1])
+        return prim, is_back, b1, b2, weight.numpy().astype(np.float32)
+
+    def _trace(self, vertices, normals, ids, m, round_):
+        """The first hits of ``m`` cosine-distributed rays from stratified points on each element
+        (module docstring): (ray's element, ray, preliminary hit, back side hit, point buried)."""
+        import drjit as dr
+        import mitsuba as mi
+
+        k = len(vertices)
         elem = dr.repeat(dr.arange(mi.UInt32, k), m)
         sub = dr.arange(mi.UInt32, k * m) % m
         stream = dr.gather(mi.UInt64, mi.UInt64(np.ascontiguousarray(ids, dtype=np.uint64)), elem)
@@ -183,22 +224,22 @@ class Exposure:
         prim = dr.select(hit, si.prim_index, 0)
         dr.eval(si.t, hit, prim, back, inside)  # once: the probes below need ``inside`` evaluated
         buried = self._enclosed(ray.o, nrm, inside, stream, sub, m, round_)
-        count = dr.zeros(mi.Float, k)
-        dr.scatter_reduce(dr.ReduceOp.Add, count, dr.select(buried, 1.0, 0.0), elem)
-        if not enclosure:
-            dr.eval(count)
-            return 1.0 - count.numpy().astype(np.float64) / m
-        # the side that the ray hits is a patch (its radiosity side faces the ray's origin)
+        return elem, ray, si, back, buried
+
+    def _patch_weight(self, ray, si, back, buried):
+        """Per ray: 1 where it hits the radiosity side of a patch from a point that is not buried
+        (times the transmittance of glass on the way), else 0."""
+        import drjit as dr
+        import mitsuba as mi
+
+        hit = si.is_valid()
+        prim = dr.select(hit, si.prim_index, 0)
         carries = self._device_tables()[2]
         patch = hit & dr.gather(mi.Bool, carries, prim * 2 + dr.select(back, mi.UInt32(1), mi.UInt32(0)), hit)
-        seen = dr.zeros(mi.Float, k)
         weight = dr.select(patch & ~buried, 1.0, 0.0)
         if self.visibility.glass is not None:  # a patch seen through glass counts its transmittance
-            weight *= self.visibility.glass.transmittance(ray.o, d, si.t, patch & ~buried)
-        dr.scatter_reduce(dr.ReduceOp.Add, seen, weight, elem)
-        dr.eval(count, seen)
-        exposed_n = m - count.numpy().astype(np.float64)
-        return np.where(exposed_n > 0, seen.numpy() / np.where(exposed_n > 0, exposed_n, 1.0), 1.0)
+            weight *= self.visibility.glass.transmittance(ray.o, ray.d, si.t, patch & ~buried)
+        return weight
 
     def _device_tables(self):
         """(winding normals, inside backs, carrying sides) as drjit arrays, uploaded on first use

@@ -94,6 +94,9 @@ class Hierarchy:
         #: clustering (3, n_nodes), its source scale the third row (close); None: none yet, or
         #: the tree has grown since
         self.closure = None
+        #: the ratios the finished solve measured with rays (:class:`hradio.hierarchy.calibration.Calibration`);
+        #: None: none (the sweeps then give the links' irradiance as it is)
+        self.calibration = None
         #: shadow rays of the final gather's partly visible pairs (final_gather)
         self.n_final_rays = 0
         self.final_pairs = None
@@ -143,7 +146,7 @@ class Hierarchy:
         h = cls.__new__(cls)
         h.scene, h.enclosure_sampler, h.exposure_sampler = scene, enclosure, exposure
         h.patches = patches_of(scene) if patches is None else patches
-        h.final_pairs = h.plan_key = h.plan = None
+        h.final_pairs = h.plan_key = h.plan = h.calibration = None
         h.direct_light = None  # the caller sets the estimator back (nothing is recomputed)
         for name in cls.STATE:  # (checkpoints of an older layout are refused by their version)
             setattr(h, name, state[name])

@@ -23,18 +23,37 @@ from .nodes import Hierarchy
 from .pushpull import push
 
 
-def closed_irradiance(h: Hierarchy, H: np.ndarray, extra: np.ndarray | None) -> np.ndarray:
-    """The leaves' rows of ``H`` (n_nodes, C), the element links' pushed irradiance, scaled by
-    the closure (:func:`~hradio.hierarchy.closure.set_closure`, where it is set for this tree),
-    plus the cluster links' ``extra`` (n_nodes, C, pushed in place) scaled by theirs; returns H."""
+def closed_parts(h: Hierarchy, H: np.ndarray, extra: np.ndarray | None):
+    """The leaves' (element, cluster) irradiance (n_leaves, C) each, the leaf order of
+    ``np.flatnonzero(tree.first_child < 0)``: ``H`` (n_nodes, C), the element links' pushed
+    irradiance, and the cluster links' ``extra`` (n_nodes, C, pushed in place), each scaled by
+    its closure (:func:`~hradio.hierarchy.closure.set_closure`, where it is set for this tree);
+    the cluster part is None without ``extra``."""
     leaf = np.flatnonzero(h.tree.first_child < 0)  # rows by take along axis 0: faster than a mask's
     closure = h.closure if h.closure is not None and h.closure.shape[1] == h.tree.n_nodes else None
+    He = H.take(leaf, axis=0)
     if closure is not None:
-        H[leaf] = H.take(leaf, axis=0) * closure[0].take(leaf)[:, None]
-    if extra is not None:  # pushed in place: the cluster gather made it for this sweep
-        Hc = push(h, extra)
-        scale = 1.0 if closure is None else closure[1].take(leaf)[:, None]
-        H[leaf] = H.take(leaf, axis=0) + Hc.take(leaf, axis=0) * scale
+        He = He * closure[0].take(leaf)[:, None]
+    if extra is None:
+        return He, None
+    Hc = push(h, extra).take(leaf, axis=0)  # pushed in place: the cluster gather made it for this sweep
+    if closure is not None:
+        Hc = Hc * closure[1].take(leaf)[:, None]
+    return He, Hc
+
+
+def closed_irradiance(h: Hierarchy, H: np.ndarray, extra: np.ndarray | None, calibration=None) -> np.ndarray:
+    """``H`` (n_nodes, C) with its leaf rows set to the element links' closed irradiance plus the
+    cluster links' (:func:`closed_parts`), as ``calibration`` (a
+    :class:`~hradio.hierarchy.calibration.Calibration` measured for this tree) scales them; returns H."""
+    leaf = np.flatnonzero(h.tree.first_child < 0)
+    He, Hc = closed_parts(h, H, extra)
+    if Hc is not None:
+        if calibration is not None and calibration.n_nodes == h.tree.n_nodes:
+            He = calibration.apply(He, Hc)
+        else:
+            He = He + Hc
+    H[leaf] = He
     return H
 
 
@@ -60,9 +79,9 @@ def sweep(h: Hierarchy, links: Links, extra: np.ndarray | None = None, probe=Non
         h.closure_stats = close(h, links, H[:, 3:], cluster)
         H = H[:, :3]
     leaf = np.flatnonzero(t.first_child < 0)  # rows by take along axis 0: faster than a mask's
-    H = closed_irradiance(h, H, extra)
+    H_leaf = closed_irradiance(h, H, extra, h.calibration).take(leaf, axis=0)
     h.ensure_direct()
-    H_leaf = H.take(leaf, axis=0) + h.direct.take(leaf, axis=0)
+    H_leaf = H_leaf + h.direct.take(leaf, axis=0)
     e = h.exposure
     E, rho = h.nodes.emission.take(leaf, axis=0), h.nodes.reflectance.take(leaf, axis=0)
     B = np.zeros((n, 3))

@@ -316,7 +316,8 @@ def solve_hierarchical(scene: Scene, *, callback=None, progress: bool = False, *
     sensors = opts.check_importance(scene)  # importance="sensors" without a sensor fails here
     budgets = opts.budgets()
     max_final_pairs = budgets.max_final_pairs
-    seconds = {"initial_links": 0.0, "refine": 0.0, "links": 0.0, "solve": 0.0, "final_gather": 0.0, "closure": 0.0}
+    seconds = {"initial_links": 0.0, "refine": 0.0, "links": 0.0, "solve": 0.0, "final_gather": 0.0, "closure": 0.0,
+               "calibration": 0.0}
     t_start = time.perf_counter()
     bar = progress_report(description="hierarchical", unit="pass", enabled=progress)
     saved = None
@@ -387,16 +388,61 @@ def solve_hierarchical(scene: Scene, *, callback=None, progress: bool = False, *
         if not sweeps.run(refinement.links, opts.rtol):
             status = sweeps.status
         seconds["solve"] += time.perf_counter() - t0
+    calibration_stats = {}
+    if opts.calibration and refinement.clustering is not None and status in ("converged", "budget", "max_refinements"):
+        # ---- calibration: rays read the solution, the links' light is scaled to it, sweeps again
+        t0 = time.perf_counter()
+        if sampler is None:
+            from ..exposure import Exposure
+
+            sampler = Exposure(scene, refinement.visibility, seed=opts.seed)
+        ok, calibration_stats = calibrate(h, refinement.links, sweeps, sampler, n_rays=opts.calibration, rtol=opts.rtol)
+        if not ok:
+            status = sweeps.status
+        seconds["calibration"] = time.perf_counter() - t0
     bar.close()
     importance = refinement.importance
     seconds["importance"] = 0.0 if importance is None else importance.seconds
     seconds["refine"] -= seconds["links"] + seconds["importance"]
     seconds["solve"] -= seconds["closure"]
     seconds["total"] = time.perf_counter() - t_start
-    return _solution(scene, opts, refinement, sweeps, sampler, status, n_initial, n_final_pairs, seconds)
+    return _solution(scene, opts, refinement, sweeps, sampler, status, n_initial, n_final_pairs, seconds,
+                     calibration_stats)
 
 
 solve_hierarchical.options_class = HierarchicalOptions
+
+
+def calibrate(h: Hierarchy, links: Links, sweeps: Sweeps, sampler, *, n_rays: int, rtol: float):
+    """Calibrate the finished solve in ``h`` (:mod:`hradio.hierarchy.calibration`): cast
+    ``n_rays`` cosine rays per leaf with ``sampler`` (an :class:`hradio.exposure.Exposure`),
+    then ``ROUNDS`` times measure the regions' ratios from the solution and sweep over
+    ``links`` (loosely, the last round to ``rtol``). Returns (whether the sweeps finished, the
+    calibration's figures for the stats); ``h.calibration`` keeps the ratios."""
+    from ..hierarchy.calibration import ROUNDS, Calibration
+    from ..hierarchy.gather import irradiance
+    from ..hierarchy.sweep import closed_parts
+
+    def links_light(B, Bx):  # the leaves' closed (element, cluster) irradiance, before calibration
+        return closed_parts(h, irradiance(h, links, Bx), sweeps.cluster_gather(B, Bx))
+
+    h.calibration = None
+    calibration = Calibration(h, sampler, n_rays=n_rays)
+    E = np.where((h.tree.first_child < 0)[:, None], h.nodes.emission, 0.0)
+    calibration.set_emitted(*links_light(*pull(h, E.copy(), E.copy(), spread=False)))
+    last = None
+    for _ in range(ROUNDS):
+        kept = calibration.correction
+        stats = dict(calibration.measure(h, *links_light(h.B, h.Bx)))
+        if last is not None and stats["calibration_change"] > last:  # the rounds drift apart: keep the last
+            calibration.correction = kept
+            break
+        last = stats["calibration_change"]
+        h.calibration = calibration
+        if not sweeps.run(links, max(rtol, INTERMEDIATE_RTOL)):
+            return False, calibration.stats
+    calibration.stats["calibration_rounds"] = _ + 1
+    return sweeps.run(links, rtol), calibration.stats
 
 
 def _direct_irradiance(h: Hierarchy, links: Links, clustering) -> np.ndarray:
@@ -428,7 +474,7 @@ def _budget_text(refinement: Refinement) -> str:
 
 
 def _solution(scene, opts: HierarchicalOptions, refinement: Refinement, sweeps: Sweeps, sampler, status, n_initial,
-              n_final_pairs, seconds):
+              n_final_pairs, seconds, calibration_stats=None):
     """The :class:`hradio.Solution` of a finished solve: the leaves' radiosity, the stats, the
     status message and the links (kept for inspection)."""
     from ..solution import Solution
@@ -456,10 +502,12 @@ def _solution(scene, opts: HierarchicalOptions, refinement: Refinement, sweeps: 
         "clustering": cl is not None,
         "n_initial_links": n_initial,
         "n_rays": refinement.visibility.rays_traced + (0 if sampler is None else sampler.rays_traced),
-        "n_exposure_rays": 0 if sampler is None else sampler.rays_traced,
+        "n_exposure_rays": 0 if sampler is None else sampler.rays_traced - (calibration_stats or {}).get("calibration_rays", 0),
         "n_final_gather_pairs": n_final_pairs,
         "n_final_gather_rays": h.n_final_rays,
         **sweeps.closure_stats,
+        "calibration_rays": 0, "calibration_regions": 0,
+        **(calibration_stats or {}),
         "refinement_passes": refinement.passes,
         "direct_light_splits": refinement.direct_splits,
         "iterations": sweeps.iterations,
@@ -493,7 +541,8 @@ def _solution(scene, opts: HierarchicalOptions, refinement: Refinement, sweeps: 
                             "seed": opts.seed, "oracle": opts.oracle, "importance": opts.importance,
                             "clustering": cl is not None,
                             "exposure": bool(opts.exposure), "final_gather": bool(opts.final_gather),
-                            "closure": bool(opts.closure), "acceleration": opts.acceleration,
+                            "closure": bool(opts.closure), "calibration": opts.calibration,
+                            "acceleration": opts.acceleration,
                             "link_budget": refinement.link_count, "memory_budget": int(refinement.link_bytes / LINK_SHARE)})
     # the solver's own copies go as the solution's are made (they would double the links' bytes
     # at the solve's end): the gather plan and final pairs, then the refinement's link parts

@@ -17,6 +17,7 @@ import numpy as np
 from ..errors import MemoryBudgetError, OptionError
 from ..hierarchy.links import Links
 from ..mesh import element_count, longest_edges, patches_of
+from ..hierarchy.calibration import DEFAULT_RAYS as DEFAULT_CALIBRATION_RAYS
 from ..hierarchy.importance import IMPORTANCE_MODES
 from ..refine.hanrahan1991 import BFOracle
 from ..scene import Scene
@@ -172,6 +173,12 @@ class HierarchicalOptions:
         that what they take from it matches what its own sum leaves to them (reciprocity: in a
         closed scene every source then sends out exactly its power, and the solve keeps the
         energy) (:mod:`hradio.hierarchy.closure`; default True).
+    calibration : int
+        With clustering: cosine rays per leaf (a square number, at least 4) that read the
+        finished solution at their hits; region by region the difference between what they find
+        and what the links deliver, where it exceeds the rays' noise, is added to the links'
+        light, and the sweeps run again, a few rounds (:mod:`hradio.hierarchy.calibration`;
+        default ``DEFAULT_CALIBRATION_RAYS``, 16). 0: none. Costs 8 bytes a ray while it runs.
 
     Sweeps
     ------
@@ -231,6 +238,7 @@ class HierarchicalOptions:
     exposure: bool = True
     final_gather: bool = True
     closure: bool = True
+    calibration: int = DEFAULT_CALIBRATION_RAYS
     rtol: float = 1e-6
     max_iterations: int = 1000
     acceleration: str | None = "anderson"
@@ -263,6 +271,11 @@ class HierarchicalOptions:
                               f"see) or None, got {self.importance!r}")
         for name in ("clustering", "exposure", "final_gather", "closure"):
             checks.boolean(name, getattr(self, name), optional=name == "clustering")
+        checks.integer("calibration", self.calibration, low=0, high=MAX_RAYS,
+                       hint=" (cosine rays per leaf that calibrate the links; 0: none)")
+        if self.calibration and (self.calibration < 4 or round(self.calibration ** 0.5) ** 2 != self.calibration):
+            raise OptionError(f"calibration must be a square number of rays per leaf, at least 4 (0: none; 4, 9, 16, "
+                              f"25, ...), got {self.calibration!r}")
         check_stopping(self.rtol, self.max_iterations)
         if self.acceleration not in ACCELERATIONS:
             raise OptionError(f"acceleration must be \"anderson\" or None, got {self.acceleration!r}")
