@@ -135,3 +135,19 @@ def radiosity_at_centroids(solution, elements) -> np.ndarray:
     if (idx < 0).any():
         raise ValueError("locate() returned inner nodes: the solution's leaves do not cover its tree")
     return solution.radiosity[idx]
+
+
+def validation_case(name: str):
+    """(case, scene, reference image, emitter mask) of the validation case ``name``: the cached
+    Mitsuba reference, path-traced on first use (:mod:`validation.references`)."""
+    from validation.cases import CASES
+    from validation.references import emitter_mask, reference
+    from validation.runner import load_case_scene
+
+    case = CASES[name]
+    scene = load_case_scene(case)
+    ref = reference(scene, case.sensor, spp=case.reference_spp, seed=case.seed, progress=False,
+                    portal=case.reference_portal)
+    mask = emitter_mask(scene, case.sensor, emitters=case.mask_emitters, shapes=case.mask_shapes)
+    return case, scene, ref, mask
+

@@ -20,20 +20,16 @@ import time
 import numpy as np
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 
 
 def run(case_name: str, *, oracle: str | None, eps: float | None) -> list:
     import hradio
+    from _common import validation_case
     from validation import metrics
-    from validation.cases import CASES
-    from validation.references import emitter_mask, reference
-    from validation.runner import load_case_scene, solve_options
+    from validation.runner import solve_options
 
-    case = CASES[case_name]
-    scene = load_case_scene(case)
-    ref = reference(scene, case.sensor, spp=case.reference_spp, seed=case.seed, progress=False,
-                    portal=case.reference_portal)
-    mask = emitter_mask(scene, case.sensor, emitters=case.mask_emitters, shapes=case.mask_shapes)
+    case, scene, ref, mask = validation_case(case_name)
     rows = []
     for importance in (None, "sensors"):  # back to back on the same machine
         options = solve_options(case, "hierarchical")
