@@ -119,6 +119,13 @@ def test_a_difference_within_the_rays_noise_changes_nothing():
     assert np.all(r[4] == 1.0)
 
 
+def test_calibration_is_off_by_default():
+    """Off unless asked for (benchmarks/RESULTS.md, "calibration": on the white living room its
+    rounds fed on their own correction): a clustered solve at the defaults casts no ray."""
+    sol = hradio.solve(_clustered_closed_box(), eps=1e-2, clustering=True)
+    assert sol.stats["n_cluster_links"] > 0 and sol.stats["calibration_rays"] == 0
+
+
 def test_calibration_is_checked():
     scene = _clustered_closed_box(2)
     with pytest.raises(OptionError, match="square number"):
@@ -135,5 +142,5 @@ def test_an_unclustered_solve_is_not_calibrated():
     """Calibration scales cluster links only: a solve without them keeps its links' light (the
     element links are exact to their quadrature) and casts no calibration ray."""
     scene = _clustered_closed_box(2)
-    sol = hradio.solve(scene, clustering=False)
+    sol = hradio.solve(scene, clustering=False, calibration=16)
     assert sol.stats["calibration_rays"] == 0 and sol.stats["calibration_regions"] == 0

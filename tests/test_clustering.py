@@ -384,8 +384,8 @@ def test_clustered_light_through_a_slit_matches_the_dense_oracle():
     from two_rooms import two_rooms
 
     dense_room_b = 0.004783
-    # the links' own transport: calibration (hradio.hierarchy.calibration, on by default) reads
-    # room B's light with rays afterwards, and few of them pass the slit
+    # the links' own transport: calibration (hradio.hierarchy.calibration) would read room B's
+    # light with rays afterwards, and few of them pass the slit
     sol = hradio.solve(two_rooms(gap=0.05, cells=5), clustering=True, calibration=0)
     assert sol.stats["n_cluster_links"] > 10_000
     room_b = shape_means(sol)["shape_1"]

@@ -17,7 +17,6 @@ import numpy as np
 from ..errors import MemoryBudgetError, OptionError
 from ..hierarchy.links import Links
 from ..mesh import element_count, longest_edges, patches_of
-from ..hierarchy.calibration import DEFAULT_RAYS as DEFAULT_CALIBRATION_RAYS
 from ..hierarchy.importance import IMPORTANCE_MODES
 from ..refine.hanrahan1991 import BFOracle
 from ..scene import Scene
@@ -178,7 +177,10 @@ class HierarchicalOptions:
         finished solution at their hits; region by region the difference between what they find
         and what the links deliver, where it exceeds the rays' noise, is added to the links'
         light, and the sweeps run again, a few rounds (:mod:`hradio.hierarchy.calibration`;
-        default ``DEFAULT_CALIBRATION_RAYS``, 16). 0: none. Costs 8 bytes a ray while it runs.
+        its ``DEFAULT_RAYS``, 16, is the usual count). Default 0: none, since on a
+        bright white interior (living-room-2) the rounds feed on their own correction and the
+        image came out 1.46x too bright (benchmarks/RESULTS.md, "calibration"). Costs 8 bytes a
+        ray while it runs.
 
     Sweeps
     ------
@@ -238,7 +240,7 @@ class HierarchicalOptions:
     exposure: bool = True
     final_gather: bool = True
     closure: bool = True
-    calibration: int = DEFAULT_CALIBRATION_RAYS
+    calibration: int = 0
     rtol: float = 1e-6
     max_iterations: int = 1000
     acceleration: str | None = "anderson"
