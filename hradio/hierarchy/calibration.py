@@ -33,6 +33,11 @@ read the new solution: ``ROUNDS`` rounds, fewer if the corrections drift apart i
 settling. In a closed furnace (B = E / (1 - rho) everywhere) every ray reads the same
 radiosity, the rays find what the closed links deliver and nothing changes. Ratios are
 dimensionless, corrections in W/m^2.
+
+The solver runs it only when asked (``calibration=16``; the default 0 is none): on a white,
+closed interior (living-room-2, reflectances near 0.8) the rounds fed on their own correction,
+since the rays read the corrected, brighter solution and found still more light than the links
+deliver from it, and the image came out 1.46x too bright (benchmarks/RESULTS.md, "calibration").
 """
 
 from __future__ import annotations
