@@ -184,8 +184,8 @@ class Calibration:
 
     def read(self, Bx: np.ndarray):
         """What every leaf's rays read in the node values ``Bx`` (n_nodes, 3) [W/m^2] at their
-        hits: (mean, variance of the mean) (n_leaves, 3) over its even and its odd rays, two
-        independent halves (:meth:`_ratio`)."""
+        hits: for its even and its odd rays, two independent halves (:meth:`_ratio`), the
+        (mean, variance of the mean, sum of squared contributions / n^2) (n_leaves, 3) each."""
         m = self.n_rays
         out = [tuple(np.zeros((len(self.leaves), 3)) for _ in range(3)) for _ in range(2)]
         per = max(1, (1 << 20) // m)
@@ -196,14 +196,13 @@ class Calibration:
                 part = v[:, half::2]
                 mean[s:s + per] = part.mean(axis=1)
                 square[s:s + per] = (part * part).sum(axis=1) / part.shape[1] ** 2
-                if part.shape[1] > 1:
-                    var[s:s + per] = part.var(axis=1, ddof=1) / part.shape[1]
+                var[s:s + per] = part.var(axis=1, ddof=1) / part.shape[1]  # n_rays >= 4: two or more a half
         return out
 
     def set_emitted(self, element: np.ndarray, cluster: np.ndarray) -> None:
         """The leaves' closed element and cluster irradiance (n_leaves, 3) each from the
-        emission alone (without the lights' direct irradiance): the cluster part is what
-        :meth:`apply` scales by r_E, the rest of the leaves' link irradiance by r_R."""
+        emission alone (without the lights' direct irradiance): :meth:`measure` corrects the
+        cluster part by r_E, and the rest of the leaves' link light, the reflected, by r_R."""
         self.emitted = (np.asarray(element, dtype=np.float64), np.asarray(cluster, dtype=np.float64))
 
     def apply(self, element: np.ndarray, cluster: np.ndarray) -> np.ndarray:

@@ -416,9 +416,10 @@ solve_hierarchical.options_class = HierarchicalOptions
 def calibrate(h: Hierarchy, links: Links, sweeps: Sweeps, sampler, *, n_rays: int, rtol: float):
     """Calibrate the finished solve in ``h`` (:mod:`hradio.hierarchy.calibration`): cast
     ``n_rays`` cosine rays per leaf with ``sampler`` (an :class:`hradio.exposure.Exposure`),
-    then ``ROUNDS`` times measure the regions' ratios from the solution and sweep over
-    ``links`` (loosely, the last round to ``rtol``). Returns (whether the sweeps finished, the
-    calibration's figures for the stats); ``h.calibration`` keeps the ratios."""
+    then up to ``ROUNDS`` times measure the correction from the solution and sweep over
+    ``links`` loosely (a round whose correction moved more than the last one's is undone and
+    ends them), and sweep to ``rtol``. Returns (whether the sweeps finished, the calibration's
+    figures for the stats); ``h.calibration`` keeps the correction."""
     from ..hierarchy.calibration import ROUNDS, Calibration
     from ..hierarchy.gather import irradiance
     from ..hierarchy.sweep import closed_parts
@@ -430,19 +431,18 @@ def calibrate(h: Hierarchy, links: Links, sweeps: Sweeps, sampler, *, n_rays: in
     calibration = Calibration(h, sampler, n_rays=n_rays)
     E = np.where((h.tree.first_child < 0)[:, None], h.nodes.emission, 0.0)
     calibration.set_emitted(*links_light(*pull(h, E.copy(), E.copy(), spread=False)))
-    last = None
-    for _ in range(ROUNDS):
-        kept = calibration.correction
-        stats = dict(calibration.measure(h, *links_light(h.B, h.Bx)))
-        if last is not None and stats["calibration_change"] > last:  # the rounds drift apart: keep the last
-            calibration.correction = kept
+    rounds = 0
+    while rounds < ROUNDS:
+        kept = (calibration.correction, calibration.ratio_emitted, calibration.ratio_reflected, calibration.stats)
+        change = calibration.measure(h, *links_light(h.B, h.Bx))["calibration_change"]
+        if rounds and change > kept[3]["calibration_change"]:  # the rounds drift apart: the last one stays
+            calibration.correction, calibration.ratio_emitted, calibration.ratio_reflected, calibration.stats = kept
             break
-        last = stats["calibration_change"]
+        rounds += 1
         h.calibration = calibration
         if not sweeps.run(links, max(rtol, INTERMEDIATE_RTOL)):
-            return False, calibration.stats
-    calibration.stats["calibration_rounds"] = _ + 1
-    return sweeps.run(links, rtol), calibration.stats
+            return False, {**calibration.stats, "calibration_rounds": rounds}
+    return sweeps.run(links, rtol), {**calibration.stats, "calibration_rounds": rounds}
 
 
 def _direct_irradiance(h: Hierarchy, links: Links, clustering) -> np.ndarray:
